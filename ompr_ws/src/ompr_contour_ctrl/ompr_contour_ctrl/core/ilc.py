@@ -40,13 +40,12 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_sim_plant.core.servo_branch import N_STATES, U_VFF, continuous_matrices, \
     discretise, servo_constants
 
-from .stability import N_LEGS, leg_plant, linearise_leg_dynamics, loop_model, \
+from .stability import N_LEGS, _signal, leg_plant, linearise_leg_dynamics, loop_model, \
     sample_indices
 from .trajectories.passes import pass_windows, septic
 
@@ -77,7 +76,7 @@ def q_filter(learning, period):
         raise LearningConvergenceError(
             'ilc.q_filter.cutoff %g Hz must be below the Nyquist frequency %g Hz of the '
             'control period %g s' % (learning.q_cutoff, nyquist, period))
-    return signal.butter(learning.q_order, learning.q_cutoff / nyquist)
+    return _signal().butter(learning.q_order, learning.q_cutoff / nyquist)
 
 
 def frequency_grid(period, points=800):
@@ -91,7 +90,7 @@ def frequency_grid(period, points=800):
 def q_response(learning, period, f):
     """|Q(e^{j 2 pi f T})| of the forward-backward filter (the Butterworth's |H|^2)."""
     b, a = q_filter(learning, period)
-    _, h = signal.freqz(b, a, worN=2 * np.pi * np.asarray(f, float) * period)
+    _, h = _signal().freqz(b, a, worN=2 * np.pi * np.asarray(f, float) * period)
     return np.abs(h) ** 2
 
 
@@ -379,8 +378,8 @@ class IterativeLearning:
         learning = self.learning
         lead = min(learning.lead_steps, self.length - 1)
         shifted = np.concatenate([e[lead:], np.repeat(e[-1:], lead, axis=0)])
-        return signal.filtfilt(self.b, self.a, applied + learning.learning_gain * shifted,
-                               axis=0, padtype='even', padlen=self.padlen)
+        return _signal().filtfilt(self.b, self.a, applied + learning.learning_gain * shifted,
+                                  axis=0, padtype='even', padlen=self.padlen)
 
     def _build_table(self, k_now, delta):
         """The applied offset from the step after k_now to the end of the next pass: a

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from scipy import linalg, optimize, signal
+from scipy import linalg, optimize
 
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_sim_plant.core.servo_branch import (N_STATES, S_I, S_IF, S_Q, S_V, U_IFF, U_R, U_VFF,
@@ -59,6 +59,14 @@ _FD_ERROR = 1e-7            # m, central-difference step of the estimator linear
 _FD_POSITION = 1e-6         # m, central-difference step of the dynamics in r2
 _FD_VELOCITY = 1e-4         # m/s, central-difference step of the dynamics in Ldot
 _GAIN_SWEEP_MAX = 1e4       # largest compensation gain factor searched
+
+
+def _signal():
+    """scipy.signal, imported on first use: it takes ~2 s to import (scipy.stats with it),
+    and the controller node and prepare_run import this module (and ilc.py) without needing
+    it (only the ILC law and the single-branch report use it)."""
+    from scipy import signal
+    return signal
 
 
 class StabilityError(ValueError):
@@ -275,6 +283,7 @@ def analyse_branch(c, load_mass, load_viscous, inner_step=2e-4, margins=True):
     poles = np.linalg.eigvals(A)
     c_out = np.zeros((1, N_STATES))
     c_out[0, S_Q] = 1.0
+    signal = _signal()
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', signal.BadCoefficients)   # tiny leading numerator terms
         num, den = signal.ss2tf(A, B[:, [U_R]], c_out, np.zeros((1, 1)))

@@ -14,7 +14,14 @@ import sys
 import numpy as np
 
 from ompr_experiments.bag_reader import BagReadError, read_messages, read_run
-from ompr_experiments.core import figures, metrics, paper_results
+from ompr_experiments.core import metrics, paper_results
+
+
+def _figures():
+    """ompr_experiments.core.figures (matplotlib), imported by the commands that draw: it
+    takes ~1.5 s, and `bag_tool report` (run after every experiment) needs none of it."""
+    from ompr_experiments.core import figures
+    return figures
 
 
 def _fail(command, error):
@@ -96,7 +103,7 @@ def plot_arguments(parser):
 
 def plot(args):
     runs = [_read('plot', bag) for bag in args.bags]
-    for path in figures.paper_figures(runs, args.out):
+    for path in _figures().paper_figures(runs, args.out):
         print(path)
     return 0
 
@@ -131,7 +138,7 @@ def compare(args):
     else:
         print(table, end='')
     if args.figures:
-        figures.paper_figures(runs, args.figures)
+        _figures().paper_figures(runs, args.figures)
     return 0
 
 
