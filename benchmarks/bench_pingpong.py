@@ -58,7 +58,11 @@ def pong(kind):
     executor.add_node(node)
     print('ready', flush=True)
     try:
-        executor.spin()
+        if kind == 'events':        # its spin() ignores SIGTERM: spin_once in a loop
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -93,7 +97,10 @@ def ping(kind, duration, warmup, timeout=60.0):
                 state['n'] += 1
                 state['stamps'].append(now)
                 if now >= end[0]:
-                    raise Done()
+                    state['done'] = True
+                    if kind != 'events':     # an exception out of its callback is lost
+                        raise Done()
+                    return
             message.step_index += 1
             publisher.publish(message)
 
@@ -109,7 +116,11 @@ def ping(kind, duration, warmup, timeout=60.0):
         time.sleep(0.5)        # let the reverse match settle (pong's reader of our ping)
         publisher.publish(message)
         try:
-            executor.spin()
+            if kind == 'events':
+                while not state.get('done') and time.monotonic() < deadline + duration:
+                    executor.spin_once(timeout_sec=0.1)
+            else:
+                executor.spin()
         except Done:
             pass
         elapsed = state['stamps'][-1] - state['start']

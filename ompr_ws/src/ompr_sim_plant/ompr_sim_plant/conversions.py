@@ -1,19 +1,22 @@
 """Message <-> core conversions of the servo plant (the only module outside nodes/ that
-imports message packages). The fill_* functions write into preallocated messages (the
+imports message packages). StateImages writes the per-step outputs into preallocated
+serialized messages and ServoCommandReader reads commands into preallocated arrays (the
 node's hot path); stamps are sim time k * T exactly (integer nanoseconds)."""
 
-import array
-
 import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 from ompr_msgs.msg import ServoCommand
 
 from ompr_kinematics.core.frames import quaternion_from_matrix
+from ompr_kinematics.wire import CdrError, MessageImage, read_servo_command
 
 from .core.plant import MODE_HOLD, MODE_RUN, PlantCommand
 
-__all__ = ['stamp_of_step', 'servo_command_to_plant', 'ServoCommandReader',
-           'quaternion_from_matrix', 'JointStateFiller', 'fill_pose', 'fill_twist']
+__all__ = ['stamp_of_step', 'servo_command_to_plant', 'ServoCommandReader', 'StateImages',
+           'read_servo_command_bytes']
 
 NS_PER_S = 1_000_000_000
 
@@ -80,45 +83,80 @@ class ServoCommandReader:
         self._next ^= 1
 
 
-class JointStateFiller:
-    """Fills one preallocated sensor_msgs/JointState from PlantStates without reallocating
-    its arrays (position, velocity, effort are array('d') views written in place)."""
+class StateImages:
+    """The plant's per-step messages as CDR images written in place (ompr_kinematics.wire):
+    sensor_msgs/JointState (names `names`, measured position / velocity, effort),
+    geometry_msgs/PoseStamped (the true tool point S and the tool frame, z = w, world) and
+    TwistStamped (tool point velocity and angular velocity, world), rosgraph_msgs/Clock.
+    `fill(state, period_ns)` writes state k (stamps k * T) into all four; the `*_bytes()`
+    methods return what to publish. `serialize`: rclpy.serialization.serialize_message."""
 
-    def __init__(self, msg, names):
-        msg.name = list(names)
+    def __init__(self, serialize, names):
+        stamp = {'sec': ('header.stamp.sec', 'i4', 1),
+                 'nanosec': ('header.stamp.nanosec', 'u4', 1)}
         n = len(names)
-        msg.position = array.array('d', [0.0] * n)
-        msg.velocity = array.array('d', [0.0] * n)
-        msg.effort = array.array('d', [0.0] * n)
-        self.msg = msg
-        self._p = np.frombuffer(msg.position, dtype=np.float64)
-        self._v = np.frombuffer(msg.velocity, dtype=np.float64)
-        self._e = np.frombuffer(msg.effort, dtype=np.float64)
+        joint = JointState()
+        joint.name = list(names)
+        joint.position, joint.velocity, joint.effort = [0.0] * n, [0.0] * n, [0.0] * n
+        self.joint = MessageImage(joint, serialize, dict(
+            stamp, position=('position', 'f8', n), velocity=('velocity', 'f8', n),
+            effort=('effort', 'f8', n)))
+        pose = PoseStamped()
+        pose.header.frame_id = 'world'
+        self.pose = MessageImage(pose, serialize, dict(stamp, pose=(tuple(
+            'pose.position.' + c for c in 'xyz') + tuple('pose.orientation.' + c for c in
+                                                          'xyzw'), 'f8', 7)))
+        self._pose = self.pose.fields['pose']
+        self._pose[6] = 1.0                      # the identity until a finite rotation
+        twist = TwistStamped()
+        twist.header.frame_id = 'world'
+        self.twist = MessageImage(twist, serialize, dict(stamp, twist=(tuple(
+            'twist.%s.%s' % (part, c) for part in ('linear', 'angular') for c in 'xyz'),
+            'f8', 6)))
+        self._twist = self.twist.fields['twist']
+        self.clock = MessageImage(Clock(), serialize, {'sec': ('clock.sec', 'i4', 1),
+                                                       'nanosec': ('clock.nanosec', 'u4', 1)})
+        self._stamps = [(image.fields['sec'], image.fields['nanosec'])
+                        for image in (self.joint, self.pose, self.twist, self.clock)]
+        self._p = self.joint.fields['position']
+        self._v = self.joint.fields['velocity']
+        self._e = self.joint.fields['effort']
 
     def fill(self, state, period_ns):
-        stamp_of_step(state.step_index, period_ns, self.msg.header.stamp)
+        sec, nanosec = divmod(int(state.step_index) * int(period_ns), NS_PER_S)
+        for sec_view, nanosec_view in self._stamps:
+            sec_view[0] = sec
+            nanosec_view[0] = nanosec
         self._p[:] = state.position
         self._v[:] = state.velocity
         self._e[:] = state.effort
-        return self.msg
+        pose = self._pose
+        pose[0:3] = state.tool_position
+        if np.all(np.isfinite(state.tool_rotation)):
+            pose[3:7] = quaternion_from_matrix(state.tool_rotation)
+        twist = self._twist
+        twist[0:3] = state.tool_velocity
+        twist[3:6] = state.tool_angular_velocity
+
+    def joint_bytes(self):
+        return self.joint.to_bytes()
+
+    def pose_bytes(self):
+        return self.pose.to_bytes()
+
+    def twist_bytes(self):
+        return self.twist.to_bytes()
+
+    def clock_bytes(self):
+        return self.clock.to_bytes()
 
 
-def fill_pose(msg, state, period_ns):
-    """geometry_msgs/PoseStamped: the true tool point S (world) and the tool frame (z = w)."""
-    stamp_of_step(state.step_index, period_ns, msg.header.stamp)
-    p = msg.pose.position
-    p.x, p.y, p.z = (float(v) for v in state.tool_position)
-    o = msg.pose.orientation
-    if np.all(np.isfinite(state.tool_rotation)):
-        o.x, o.y, o.z, o.w = (float(v) for v in quaternion_from_matrix(state.tool_rotation))
-    return msg
-
-
-def fill_twist(msg, state, period_ns):
-    """geometry_msgs/TwistStamped: the true tool point velocity and the tool frame's angular
-    velocity, both in the world frame."""
-    stamp_of_step(state.step_index, period_ns, msg.header.stamp)
-    lin, ang = msg.twist.linear, msg.twist.angular
-    lin.x, lin.y, lin.z = (float(v) for v in state.tool_velocity)
-    ang.x, ang.y, ang.z = (float(v) for v in state.tool_angular_velocity)
-    return msg
+def read_servo_command_bytes(data):
+    """A raw /ompr/servo_command (CDR bytes) -> a ServoCommand-like view with numpy arrays
+    (ompr_kinematics.wire), or the deserialized message when the fast reader does not
+    parse it (a sender of another layout: the ordinary, checked path)."""
+    try:
+        return read_servo_command(data)
+    except CdrError:
+        from rclpy.serialization import deserialize_message
+        return deserialize_message(data, ServoCommand)

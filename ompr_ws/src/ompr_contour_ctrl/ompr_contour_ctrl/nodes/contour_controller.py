@@ -18,11 +18,13 @@ import sys
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
 from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM, check_parameters, run_node
+from ompr_kinematics.wire import CdrError, JointStateReader, MessageImage
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
 
 from ompr_contour_ctrl.core.controller import ContourController
@@ -34,6 +36,14 @@ FAULTS = FAULT_QOS
 # any node starts; tests/node/test_unknown_parameters.py keeps it in sync).
 PARAMETER_NAMES = ('strategy', 'robot_file', 'gains_file', 'control_rate', 'wait_for_recorder')
 _AXIS_LIST = list(AXIS_NAMES)
+_STAMP_FIELDS = {'sec': ('header.stamp.sec', 'i4', 1),
+                 'nanosec': ('header.stamp.nanosec', 'u4', 1),
+                 'step_index': ('step_index', 'u8', 1)}
+_COMMAND_FIELDS = ('position_reference', 'compensation', 'velocity_feedforward',
+                   'torque_feedforward')
+_ERROR_FIELDS = {'error_frenet': 3, 'error_world': 3, 'magnitude': 1,
+                 'tracking_error_world': 3, 'leg_tracking_error': 3,
+                 'compensation_world': 3, 'curvature_radius': 1}
 
 
 class ContourControllerNode(Node):
@@ -77,10 +87,19 @@ class ContourControllerNode(Node):
         self.last_command = None
         self.last_error = None
         self.faulted = False
-        self.command = ServoCommand()
-        self.error = ContourError()
-        self.error.header.frame_id = 'world'
-        self.error.estimator = self.config.estimator
+        # the per-step outputs as serialized messages written in place (MODE_RUN commands;
+        # hold commands are ordinary messages), joint states taken raw: no Python message
+        # objects per step (ompr_kinematics.wire)
+        command = ServoCommand()
+        command.mode = ServoCommand.MODE_RUN
+        self.command_image = MessageImage(command, serialize_message, dict(
+            _STAMP_FIELDS, **{name: (name, 'f8', 5) for name in _COMMAND_FIELDS}))
+        error = ContourError()
+        error.header.frame_id = 'world'
+        error.estimator = self.config.estimator
+        self.error_image = MessageImage(error, serialize_message, dict(
+            _STAMP_FIELDS, **{name: (name, 'f8', n) for name, n in _ERROR_FIELDS.items()}))
+        self.read_joint_state = JointStateReader()
         self.index = None   # positions of AXIS_NAMES in the incoming joint states
 
         self.command_pub = self.create_publisher(ServoCommand, '/ompr/servo_command', STREAM)
@@ -88,7 +107,8 @@ class ContourControllerNode(Node):
         self.fault_pub = self.create_publisher(Fault, '/ompr/fault', FAULTS)
         self.create_subscription(JointReference, '/ompr/joint_reference', self.on_reference,
                                  LATCHED)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STREAM)
+        self.create_subscription(JointState, '/joint_states', self.on_raw_joint_state, STREAM,
+                                 raw=True)
         check_parameters(self)
         self.get_logger().info('strategy %s, %g Hz, estimator %s, waiting for the joint '
                                'reference' % (strategy, rate, self.config.estimator))
@@ -136,10 +156,19 @@ class ContourControllerNode(Node):
             values = getattr(msg, field)
             for i, name in zip(index, AXIS_NAMES):
                 if not math.isfinite(values[i]):
-                    return 'joint state of step %d has %s %r for %s' % (k, field, values[i], name)
+                    return 'joint state of step %d has %s %r for %s' % (
+                        k, field, float(values[i]), name)
         return None
 
+    def on_raw_joint_state(self, data):
+        try:
+            msg = self.read_joint_state(data)
+        except CdrError:                     # another sender's layout: the message path
+            msg = deserialize_message(data, JointState)
+        self.on_joint_state(msg)
+
     def on_joint_state(self, msg):
+        """A JointState, or a view of one (its arrays numpy, ompr_kinematics.wire)."""
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         k, remainder = divmod(stamp_ns, self.period_ns)
         if k < self.last_step:
@@ -179,31 +208,27 @@ class ContourControllerNode(Node):
         self.publish_output(msg, self.controller.step(k, q, qdot))
 
     def publish_output(self, state, out):
-        cmd = self.command
-        cmd.header.stamp = state.header.stamp
-        cmd.step_index = out.step_index
-        cmd.mode = ServoCommand.MODE_RUN
-        cmd.position_reference = out.position_reference
-        cmd.compensation = out.compensation
-        cmd.velocity_feedforward = out.velocity_feedforward
-        cmd.torque_feedforward = out.torque_feedforward
-        err = self.error
-        err.header.stamp = state.header.stamp
-        err.step_index = out.step_index
-        err.error_frenet = out.error_frenet
-        err.error_world = out.error_world
-        err.magnitude = out.magnitude
-        err.tracking_error_world = out.tracking_error_world
-        err.leg_tracking_error = out.leg_tracking_error
-        err.compensation_world = out.compensation_world
-        err.curvature_radius = out.curvature_radius
-        self.command_pub.publish(cmd)        # first: the plant steps while we publish the rest
-        self.error_pub.publish(err)
-        self.last_step, self.last_command = out.step_index, cmd
+        stamp = state.header.stamp
+        for image in (self.command_image, self.error_image):
+            fields = image.fields
+            fields['sec'][0] = stamp.sec
+            fields['nanosec'][0] = stamp.nanosec
+            fields['step_index'][0] = out.step_index
+        fields = self.command_image.fields
+        for name in _COMMAND_FIELDS:
+            fields[name][:] = getattr(out, name)
+        fields = self.error_image.fields
+        for name in _ERROR_FIELDS:
+            fields[name][:] = getattr(out, name)
+        command = self.command_image.to_bytes()
+        self.command_pub.publish(command)    # first: the plant steps while we publish the rest
+        self.error_pub.publish(self.error_image.to_bytes())
+        self.last_step, self.last_command = out.step_index, command
 
     def publish_hold(self, state, k, advance=True):
         cmd = ServoCommand()
-        cmd.header.stamp = state.header.stamp
+        cmd.header.stamp.sec = state.header.stamp.sec
+        cmd.header.stamp.nanosec = state.header.stamp.nanosec
         cmd.step_index = int(k)
         cmd.mode = ServoCommand.MODE_HOLD
         self.command_pub.publish(cmd)

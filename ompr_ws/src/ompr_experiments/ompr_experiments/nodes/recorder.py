@@ -13,10 +13,12 @@ the bag, its main fields also in metadata.yaml's custom_data.
 
 Off the critical path: the recorder's subscriptions are not serviced by the executor. A
 capture thread waits on them with a wait set of its own and takes every available
-message as raw bytes into a queue; a writer thread appends the queue to the MCAP chunk
-and writes a chunk (about `chunk_size` bytes) to the file when full and every
-`snapshot_period` seconds, together with a metadata.yaml snapshot (bounded memory;
-after SIGKILL every written chunk is recoverable with `bag_tool repair`). With
+message as raw bytes into a queue, in batches every `capture_period` s (one wake-up per
+batch, not per message; the reader histories hold 1000 messages); a writer thread
+appends the queue to the MCAP chunk and writes a chunk (about `chunk_size` bytes) to the
+file when full and every `snapshot_period` seconds, together with a metadata.yaml
+snapshot (bounded memory; after SIGKILL every written chunk is recoverable with
+`bag_tool repair`). With
 `capture:=executor` ordinary subscription callbacks fill the queue instead.
 
 SIGINT / SIGTERM: keeps taking messages until none came for 50 ms (at most
@@ -49,7 +51,7 @@ from ompr_experiments.core import schema as schema_mod
 from ompr_experiments.core.bag_writer import BagWriter, BagWriterError, DEFAULT_CHUNK_SIZE
 from ompr_experiments.core.recorded_topics import (DEFAULT_TOPIC_NAMES, GRAPH_TOPICS_BY_NAME,
                                                    RUN_DESCRIPTION_TOPIC, adapt_request)
-from ompr_kinematics.ros_common import UnknownParameterError, check_parameters
+from ompr_kinematics.ros_common import UnknownParameterError, check_parameters, make_executor
 
 NODE_NAME = 'recorder'
 EXIT_INVALID_PARAMETER = 2
@@ -66,7 +68,7 @@ _QUIET = 0.05               # s without a message that ends the drain
 PARAMETER_NAMES = ('output', 'topics', 'run_id', 'strategy', 'path', 'mode', 'seed',
                    'control_rate', 'robot_file', 'gains_file', 'parameters_yaml',
                    'parameters_file', 'chunk_size', 'snapshot_period', 'drain_timeout',
-                   'capture', 'max_queue')
+                   'capture', 'capture_period', 'max_queue')
 
 
 class RecorderError(RuntimeError):
@@ -248,6 +250,12 @@ class Recorder(Node):
         self.capture = p('capture', 'thread', "'thread': a capture thread with its own wait "
                          "set takes the messages; 'executor': subscription callbacks of the "
                          'executor spinning this node do')
+        self.capture_period = p(
+            'capture_period', 0.005, 's the capture thread lets messages collect in the '
+            "subscriptions' histories between two takes (fewer wake-ups of the recorder, "
+            'the graph never waits for it; the histories hold 1000 messages per topic); 0: '
+            'take each message as it comes',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.1, step=0.0)])
         self.max_queue = p('max_queue', 200000, 'messages buffered between capture and writer '
                            'before new ones are dropped (and counted)',
                            integer_range=[IntegerRange(from_value=100, to_value=10 ** 8,
@@ -482,6 +490,7 @@ class Recorder(Node):
     # ----------------------------------------------------------------- threads
     def _capture_loop(self):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        period = float(self.capture_period)
         try:
             while not self._capture_stop:
                 generation = self._capture_generation
@@ -510,6 +519,9 @@ class Recorder(Node):
                                 if taken is None:
                                     break
                                 self._enqueue(stream, taken[0], taken[1])
+                        if period > 0.0:
+                            # batches: a message waits at most `period` in the history
+                            time.sleep(period)
         except Exception as error:      # context shut down under us, or an rcl failure
             if not self._capture_stop and self.context.ok():
                 self._fail('capture thread stopped: %r' % (error,))
@@ -671,7 +683,12 @@ def main(args=None):
             node = Recorder()
         except RecorderError:
             return EXIT_INVALID_PARAMETER           # already logged by the node
-        executor = SingleThreadedExecutor()
+        # The executor only runs the discovery timer, the parameter services and, with
+        # use_sim_time, rclpy's /clock subscription (a message per control step): the
+        # EventsExecutor (ros_common.make_executor) wakes for it at a fraction of the
+        # SingleThreadedExecutor's cost. Capture through callbacks takes the message info,
+        # which the EventsExecutor does not pass: the SingleThreadedExecutor then.
+        executor = make_executor() if node.capture == 'thread' else SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set() and not node.failed:
             executor.spin_once(timeout_sec=_DISCOVERY_PERIOD)

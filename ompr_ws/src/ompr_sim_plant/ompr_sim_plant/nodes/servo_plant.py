@@ -32,6 +32,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
@@ -41,7 +42,7 @@ from ompr_kinematics.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, L
                                         STREAM, check_parameters, run_node)
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
 
-from ..conversions import (JointStateFiller, ServoCommandReader, fill_pose, fill_twist,
+from ..conversions import (ServoCommandReader, StateImages, read_servo_command_bytes,
                            stamp_of_step)
 from ..core.plant import CommandError, PlantOptions, PlantState, ServoPlant
 
@@ -119,14 +120,9 @@ class ServoPlantNode(Node):
         self.robot = load_robot(robot_file)
         self.plant = ServoPlant(self.robot, options)
 
-        # preallocated messages (the hot path writes into them)
-        self.joint_state = JointState()
-        self.joint_filler = JointStateFiller(self.joint_state, AXIS_NAMES)
-        self.tool_pose = PoseStamped()
-        self.tool_pose.header.frame_id = 'world'
-        self.tool_twist = TwistStamped()
-        self.tool_twist.header.frame_id = 'world'
-        self.clock_msg = ClockMsg()
+        # preallocated serialized messages (the hot path writes into them and publishes
+        # the bytes; commands are taken raw: no Python message objects per step)
+        self.images = StateImages(serialize_message, AXIS_NAMES)
         self.state = PlantState()
         self.command_reader = ServoCommandReader()
 
@@ -139,7 +135,8 @@ class ServoPlantNode(Node):
                                               DIAGNOSTICS_QOS)
         self.create_subscription(JointReference, JOINT_REFERENCE_TOPIC, self.on_reference,
                                  LATCHED)
-        self.create_subscription(ServoCommand, COMMAND_TOPIC, self.on_command, STREAM)
+        self.create_subscription(ServoCommand, COMMAND_TOPIC, self.on_raw_command, STREAM,
+                                 raw=True)
         # /clock goes out only while someone subscribes (use_sim_time nodes, the recorder):
         # checked on the tick timer, not per step
         self.clock_wanted = True
@@ -322,7 +319,12 @@ class ServoPlantNode(Node):
         if count == 1:
             self.raise_fault(code, 'command rejected: %s' % text, Fault.SEVERITY_WARN, k)
 
+    def on_raw_command(self, data):
+        if self.phase == _RUNNING:
+            self.on_command(read_servo_command_bytes(data))
+
     def on_command(self, msg):
+        """A ServoCommand, or a view of one (its arrays numpy, ompr_kinematics.wire)."""
         if self.phase != _RUNNING:
             return
         stats = self.stats
@@ -418,13 +420,13 @@ class ServoPlantNode(Node):
         # the rest (the critical path of a lock step is one publish long on each side)
         now = time.monotonic()
         s = self.state
-        period_ns = self.period_ns
-        self.joint_pub.publish(self.joint_filler.fill(s, period_ns))
-        self.pose_pub.publish(fill_pose(self.tool_pose, s, period_ns))
-        self.twist_pub.publish(fill_twist(self.tool_twist, s, period_ns))
+        images = self.images
+        images.fill(s, self.period_ns)
+        self.joint_pub.publish(images.joint_bytes())
+        self.pose_pub.publish(images.pose_bytes())
+        self.twist_pub.publish(images.twist_bytes())
         if self.clock_wanted:
-            stamp_of_step(s.step_index, period_ns, self.clock_msg.clock)
-            self.clock_pub.publish(self.clock_msg)
+            self.clock_pub.publish(images.clock_bytes())
         self.last_publish = now
         if not republish:
             self.state_time = now
