@@ -65,13 +65,16 @@ NODES=(recorder trajectory_planner serial_inverse_solver servo_plant contour_con
 declare -A PACKAGE=([recorder]=ompr_experiments [trajectory_planner]=ompr_contour_ctrl
                     [serial_inverse_solver]=ompr_kinematics [servo_plant]=ompr_sim_plant
                     [contour_controller]=ompr_contour_ctrl)
-declare -A PID=() RC=()
+declare -A PID=() RC=() NODE_OF=()
+# bash >= 5.1: `wait -n -p` returns as soon as one node ends (no polling while the graph runs)
+WAIT_N=0; (( BASH_VERSINFO[0] > 5 || (BASH_VERSINFO[0] == 5 && BASH_VERSINFO[1] >= 1) )) && WAIT_N=1
 
 start_node() {
   local name="$1"
   setsid ros2 run "${PACKAGE[$name]}" "$name" --ros-args "${PARAM_FILES[@]}" \
     >"$WORK/$name.log" 2>&1 &
   PID[$name]=$!
+  NODE_OF[$!]=$name
 }
 
 alive() { [[ -n "${PID[$1]:-}" ]] && kill -0 "${PID[$1]}" 2>/dev/null; }
@@ -83,22 +86,24 @@ reap() {  # collect the exit status of a node that has ended
   RC[$name]=$rc
 }
 
-stop_node() {  # SIGINT to the node's process group, then SIGTERM, then SIGKILL
-  local name="$1" pid="${PID[$1]:-}" signal waited
-  [[ -z "$pid" ]] && return 0
+any_alive() { local name; for name in "$@"; do alive "$name" && return 0; done; return 1; }
+
+stop_nodes() {  # stop_nodes <node>...: SIGINT to the process group of every one of them at
+  # once, then SIGTERM to those still running after 10 s, then SIGKILL
+  local name signal waited left
   for signal in INT TERM KILL; do
-    alive "$name" || break
-    kill "-$signal" -- "-$pid" 2>/dev/null || true
-    for waited in $(seq 1 100); do alive "$name" || break; sleep 0.1; done
+    left=()
+    for name in "$@"; do alive "$name" && left+=("$name"); done
+    [[ ${#left[@]} -eq 0 ]] && break
+    for name in "${left[@]}"; do kill "-$signal" -- "-${PID[$name]}" 2>/dev/null || true; done
+    for waited in $(seq 1 500); do any_alive "${left[@]}" || break; sleep 0.02; done
   done
-  reap "$name"
+  for name in "$@"; do reap "$name"; done
 }
 
-finish() {  # stop what still runs (recorder last), keep the logs next to the bag
-  local name
-  for name in contour_controller serial_inverse_solver trajectory_planner servo_plant recorder; do
-    stop_node "$name"
-  done
+finish() {  # stop what still runs (the recorder last), keep the logs next to the bag
+  stop_nodes contour_controller serial_inverse_solver trajectory_planner servo_plant
+  stop_nodes recorder
   mkdir -p "$BAG_DIR/logs"
   cp "$WORK"/*.log "$WORK/run.yaml" "$BAG_DIR/logs/" 2>/dev/null || true
   rm -rf "$WORK"
@@ -123,10 +128,10 @@ say "run_experiment: $PATH_NAME / $STRATEGY ($MODE, $RATE Hz, seed $SEED) -> $BA
 
 # The recorder first, so that it holds every message from the first one on.
 start_node recorder
-for _ in $(seq 1 300); do
+for _ in $(seq 1 600); do
   grep -q "recording .* topics to" "$WORK/recorder.log" 2>/dev/null && break
   alive recorder || { reap recorder; fail recorder "exited with status ${RC[recorder]} at start"; }
-  sleep 0.1
+  sleep 0.05
 done
 grep -q "recording .* topics to" "$WORK/recorder.log" || fail recorder "did not start within 30 s"
 for name in trajectory_planner serial_inverse_solver servo_plant contour_controller; do
@@ -143,16 +148,26 @@ while :; do
     fi
     if [[ "$name" == contour_controller ]] && alive servo_plant; then
       # The plant notices the missing commands, brakes and stops by itself (recorded).
-      for _ in $(seq 1 300); do alive servo_plant || break; sleep 0.1; done
+      for _ in $(seq 1 600); do alive servo_plant || break; sleep 0.05; done
     fi
     fail "$name" "exited with status ${RC[$name]}"
   done
-  if [[ $TTY == 1 ]]; then
-    line="$(grep -o 'step [0-9]*/[0-9]* ([0-9]* %).*' "$WORK/servo_plant.log" 2>/dev/null \
-            | tail -n 1 || true)"
-    [[ -n "$line" ]] && printf '\r  %s' "$line"
+  if [[ $TTY == 1 || $WAIT_N == 0 ]]; then
+    if [[ $TTY == 1 ]]; then
+      line="$(grep -o 'step [0-9]*/[0-9]* ([0-9]* %).*' "$WORK/servo_plant.log" 2>/dev/null \
+              | tail -n 1 || true)"
+      [[ -n "$line" ]] && printf '\r  %s' "$line"
+    fi
+    sleep 0.2
+  else
+    # until the first node ends (its status kept for reap); a signal interrupts it (trap)
+    running=()
+    for name in "${NODES[@]}"; do alive "$name" && running+=("${PID[$name]}"); done
+    [[ ${#running[@]} -gt 0 ]] || continue
+    ended="" ended_rc=0
+    wait -n -p ended "${running[@]}" || ended_rc=$?
+    [[ -n "$ended" && -n "${NODE_OF[$ended]:-}" ]] && RC[${NODE_OF[$ended]}]=$ended_rc
   fi
-  sleep 0.2
 done
 [[ $TTY == 1 ]] && echo
 finish

@@ -77,6 +77,13 @@ def fresh_domain_id():
     return allocate_domain_id()
 
 
+@pytest.fixture(scope='session')
+def second_domain_id():
+    """One more domain id for the whole session, held until it ends: tests that run two
+    independent graphs at once (tests/e2e) give the second one this domain."""
+    return allocate_domain_id()
+
+
 @pytest.fixture
 def ros_context(ros_domain_id):
     """A fresh, initialised rclpy Context in the session's domain; shut down afterwards."""

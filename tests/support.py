@@ -32,3 +32,34 @@ def installed_executable(package, executable):
 def run_python(code, **kwargs):
     """Start `python -c code` in a new process with this test session's environment."""
     return subprocess.Popen([sys.executable, '-c', code], env=dict(os.environ), **kwargs)
+
+
+class DomainPool:
+    """Independent graph runs in the background, as many at once as there are domains: a
+    run takes a free ROS domain, `function(*args, domain=d)`, and gives it back when done.
+
+    On this project's 2-core machines a lock-step graph leaves much of the CPU idle (its
+    nodes mostly wait on each other's messages; start-up and the bag report are single
+    processes), so two graphs in two domains take far less than twice one graph's time.
+    `submit` returns a concurrent.futures.Future; `close` waits for every run.
+    """
+
+    def __init__(self, domains):
+        import concurrent.futures
+        import queue
+        self._free = queue.Queue()
+        for domain in domains:
+            self._free.put(domain)
+        self._executor = concurrent.futures.ThreadPoolExecutor(max_workers=len(domains))
+
+    def submit(self, function, *args, **kwargs):
+        def job():
+            domain = self._free.get()
+            try:
+                return function(*args, domain=domain, **kwargs)
+            finally:
+                self._free.put(domain)
+        return self._executor.submit(job)
+
+    def close(self):
+        self._executor.shutdown(wait=True, cancel_futures=True)

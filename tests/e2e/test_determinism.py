@@ -3,7 +3,11 @@ process) and the batch mode (the same cores in one loop) give the same tool traj
 to 1e-9 m, for every strategy and path of the paper, with the same seed and parameter
 file: short versions (1 s of each path, the preset's speed) with measurement noise and a
 random load disturbance switched on, so the seed matters. Also: the batch CLI writes a
-bag that bag_tool reads like the graph's, with the same report."""
+bag that bag_tool reads like the graph's, with the same report.
+
+The nine graph runs are independent: a module fixture starts them all in the background,
+two at a time in two ROS domains (support.DomainPool), as soon as the module's first test
+runs; each case waits for its own run only, and the batch tests run meanwhile."""
 
 import json
 import math
@@ -14,7 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
-from support import REPO
+from support import REPO, DomainPool
 
 pytestmark = pytest.mark.e2e
 
@@ -46,14 +50,31 @@ def params_files(tmp_path_factory):
     return files
 
 
-def graph_run(path, strategy, params, out):
-    result = subprocess.run([str(SCRIPT), '--path', path, '--strategy', strategy, '--out',
-                             str(out), '--seed', str(SEED), '--params', str(params),
-                             '--quiet'], capture_output=True, text=True, timeout=300,
-                            env=dict(os.environ))
-    assert result.returncode == 0, result.stdout + result.stderr
-    from ompr_experiments.bag_reader import read_run
-    return read_run(str(out)), result
+def graph_run(path, strategy, params, out, domain):
+    return subprocess.run([str(SCRIPT), '--path', path, '--strategy', strategy, '--out',
+                           str(out), '--seed', str(SEED), '--params', str(params), '--quiet'],
+                          capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+
+
+@pytest.fixture(scope='module', autouse=True)
+def graph_runs(request, params_files, tmp_path_factory, ros_domain_id, second_domain_id):
+    """{(path, strategy): Future of (bag directory, CompletedProcess)} of the graph run of
+    every case selected in this session (all nine, or those `-k` kept), started in the
+    test order, two at a time."""
+    selected = [(item.callspec.params['path'], item.callspec.params['strategy'])
+                for item in request.session.items
+                if item.module is request.module and hasattr(item, 'callspec')
+                and 'path' in item.callspec.params]
+    out = tmp_path_factory.mktemp('determinism_graph')
+    pool = DomainPool([ros_domain_id, second_domain_id])
+
+    def run(path, strategy, domain):
+        bag = out / ('%s_%s' % (path, strategy))
+        return bag, graph_run(path, strategy, params_files[path], bag, domain)
+    runs = {case: pool.submit(run, *case) for case in selected}
+    yield runs
+    pool.close()
 
 
 def batch_run(path, strategy, params, out):
@@ -63,32 +84,7 @@ def batch_run(path, strategy, params, out):
                                                  params=str(params)))
 
 
-@pytest.mark.parametrize('strategy', STRATEGIES)
-@pytest.mark.parametrize('path', PATHS)
-def test_graph_and_batch_give_the_same_tool_trajectory(path, strategy, params_files,
-                                                       tmp_path):
-    graph, _ = graph_run(path, strategy, params_files[path], tmp_path / 'graph')
-    batch = batch_run(path, strategy, params_files[path], tmp_path / 'batch')
-    assert graph.run['seed'] == SEED and graph.run['strategy'] == strategy
-    steps = int(round((graph.task.time[-1] + 0.5) / 1e-3))
-    assert batch.tool_time.size == steps + 1
-    # The recorder is off the critical path: under load it may miss a few samples (it
-    # never holds the exchange up); compare at every state the bag holds.
-    graph_k = np.rint(graph.tool_time / 1e-3).astype(int)
-    assert graph_k.size >= 0.95 * (steps + 1) and graph_k[-1] == steps
-    assert np.abs(graph.tool_time - batch.tool_time[graph_k]).max() < 1e-12     # k T both
-    difference = np.abs(graph.tool_position - batch.tool_position[graph_k]).max()
-    assert difference <= 1e-9, '%s/%s: max |graph - batch| = %.3g m' % (path, strategy,
-                                                                        difference)
-    # the measured states and the commands agree too (same numbers all the way)
-    state_k = np.rint(graph.time / 1e-3).astype(int)
-    assert np.abs(graph.position - batch.position[state_k]).max() <= 1e-9
-    command_k = np.rint(graph.command_time / 1e-3).astype(int)
-    used = command_k < steps          # (the controller also answers the final state)
-    assert np.abs(graph.position_reference[used] -
-                  batch.position_reference[command_k[used]]).max() <= 1e-9
-
-
+# (the batch tests first: they run while the first graph runs go on in the background)
 def test_a_different_seed_gives_a_different_trajectory(params_files, tmp_path):
     from ompr_experiments.cli.batch import batch_parameters
     from ompr_experiments.core.batch import run_batch_parameters
@@ -146,3 +142,32 @@ def test_batch_cli_rejects_a_bad_parameter_file_like_the_script(tmp_path):
     assert str(bad) in result.stderr and 'strategi' in result.stderr
     assert 'unknown parameter' in result.stderr
     assert not (tmp_path / 'x').exists()
+
+
+@pytest.mark.parametrize('strategy', STRATEGIES)
+@pytest.mark.parametrize('path', PATHS)
+def test_graph_and_batch_give_the_same_tool_trajectory(path, strategy, params_files,
+                                                       graph_runs, tmp_path):
+    batch = batch_run(path, strategy, params_files[path], tmp_path / 'batch')
+    bag, result = graph_runs[path, strategy].result(timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    from ompr_experiments.bag_reader import read_run
+    graph = read_run(str(bag))
+    assert graph.run['seed'] == SEED and graph.run['strategy'] == strategy
+    steps = int(round((graph.task.time[-1] + 0.5) / 1e-3))
+    assert batch.tool_time.size == steps + 1
+    # The recorder is off the critical path: under load it may miss a few samples (it
+    # never holds the exchange up); compare at every state the bag holds.
+    graph_k = np.rint(graph.tool_time / 1e-3).astype(int)
+    assert graph_k.size >= 0.95 * (steps + 1) and graph_k[-1] == steps
+    assert np.abs(graph.tool_time - batch.tool_time[graph_k]).max() < 1e-12     # k T both
+    difference = np.abs(graph.tool_position - batch.tool_position[graph_k]).max()
+    assert difference <= 1e-9, '%s/%s: max |graph - batch| = %.3g m' % (path, strategy,
+                                                                        difference)
+    # the measured states and the commands agree too (same numbers all the way)
+    state_k = np.rint(graph.time / 1e-3).astype(int)
+    assert np.abs(graph.position - batch.position[state_k]).max() <= 1e-9
+    command_k = np.rint(graph.command_time / 1e-3).astype(int)
+    used = command_k < steps          # (the controller also answers the final state)
+    assert np.abs(graph.position_reference[used] -
+                  batch.position_reference[command_k[used]]).max() <= 1e-9

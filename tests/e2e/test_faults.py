@@ -12,6 +12,9 @@
   commands safe hold) and into /ompr/servo_command (the plant rejects it, logs, never
   applies it: the trajectory equals the batch mode's);
 - two runs at once on different ROS_DOMAIN_IDs do not see each other.
+
+The controller-killed and the recorder-killed runs are independent: one module fixture
+runs both at once, each in a ROS domain of its own, a thread per run killing its node.
 """
 
 import math
@@ -25,7 +28,7 @@ import psutil
 import pytest
 import yaml
 
-from support import REPO
+from support import REPO, DomainPool
 
 pytestmark = pytest.mark.e2e
 
@@ -66,7 +69,7 @@ def _stop_left_runs():
 class Run:
     """scripts/run_experiment.sh in the background, its work directory under `tmp`."""
 
-    def __init__(self, tmp, *args, domain=None):
+    def __init__(self, tmp, *args, domain=None, stop_after_test=True):
         self.work = tmp / 'work'
         self.work.mkdir(exist_ok=True)
         env = dict(os.environ, TMPDIR=str(self.work))
@@ -75,7 +78,8 @@ class Run:
         self.process = subprocess.Popen([str(SCRIPT), *map(str, args), '--quiet'],
                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                         text=True, env=env)
-        _LIVE_RUNS.append(self)
+        if stop_after_test:
+            _LIVE_RUNS.append(self)
 
     def log(self, node):
         for folder in self.work.glob('ompr_run.*'):
@@ -139,16 +143,46 @@ def faults(bag):
     return [m for _, m in read_messages(str(bag), ['/ompr/fault'])['/ompr/fault']]
 
 
-# --------------------------------------------------------------------------- controller
-def test_controller_killed_mid_run_plant_brakes_script_names_it_bag_readable(tmp_path):
-    params = write_params(tmp_path / 'p.yaml', short_arc(3.0),
-                          servo_plant={'command_timeout': 1.0})
-    bag = tmp_path / 'bag'
-    run = Run(tmp_path, '--path', 'arc', '--strategy', 'ff_ccc', '--out', bag,
-              '--params', params)
-    assert run.wait_for('servo_plant', '(30 %)'), run.finish()
-    run.kill_node('contour_controller')
-    code, out, err = run.finish()
+# --------------------------------------------------------------------------- killed nodes
+def _killed_run(tmp, node, strategy, planner, nodes, pause, domain):
+    """A run whose `node` is killed once the plant reached 30 % (and `pause` s more):
+    (reached 30 %, the run's output if it did not, exit code, stdout, stderr, bag)."""
+    tmp.mkdir()
+    params = write_params(tmp / 'p.yaml', planner, **nodes)
+    bag = tmp / 'bag'
+    run = Run(tmp, '--path', 'arc', '--strategy', strategy, '--out', bag, '--params', params,
+              domain=domain, stop_after_test=False)
+    try:
+        reached = run.wait_for('servo_plant', '(30 %)')
+        if not reached:
+            return False, run.finish(), None, None, None, bag
+        time.sleep(pause)
+        run.kill_node(node)
+        return (True, None) + run.finish() + (bag,)
+    finally:
+        if run.process.poll() is None:
+            run.process.terminate()
+            run.process.communicate(timeout=60)
+
+
+@pytest.fixture(scope='module')
+def killed_runs(tmp_path_factory, ros_domain_id, second_domain_id):
+    tmp = tmp_path_factory.mktemp('killed')
+    pool = DomainPool([ros_domain_id, second_domain_id])
+    runs = {
+        'contour_controller': pool.submit(
+            _killed_run, tmp / 'controller', 'contour_controller', 'ff_ccc', short_arc(3.0),
+            {'servo_plant': {'command_timeout': 1.0}}, 0.0),
+        'recorder': pool.submit(_killed_run, tmp / 'recorder', 'recorder', 'pid',
+                                short_arc(4.0), {}, 0.3),
+    }
+    yield runs
+    pool.close()
+
+
+def test_controller_killed_mid_run_plant_brakes_script_names_it_bag_readable(killed_runs):
+    reached, output, code, out, err, bag = killed_runs['contour_controller'].result(600)
+    assert reached, output
     assert code == 1, out + err
     assert 'node contour_controller exited' in err
     plant_log = (bag / 'logs' / 'servo_plant.log').read_text()
@@ -166,14 +200,9 @@ def test_controller_killed_mid_run_plant_brakes_script_names_it_bag_readable(tmp
 
 
 # --------------------------------------------------------------------------- recorder
-def test_recorder_killed_run_flagged_failed_partial_bag_repairable(tmp_path):
-    params = write_params(tmp_path / 'p.yaml', short_arc(4.0))
-    bag = tmp_path / 'bag'
-    run = Run(tmp_path, '--path', 'arc', '--strategy', 'pid', '--out', bag, '--params', params)
-    assert run.wait_for('servo_plant', '(30 %)'), run.finish()
-    time.sleep(0.3)
-    run.kill_node('recorder')
-    code, out, err = run.finish()
+def test_recorder_killed_run_flagged_failed_partial_bag_repairable(killed_runs):
+    reached, output, code, out, err, bag = killed_runs['recorder'].result(600)
+    assert reached, output
     assert code == 1, out + err
     assert 'node recorder exited' in err
     assert bag_tool('report', bag).returncode != 0 or not (bag / 'metadata.yaml').exists() \

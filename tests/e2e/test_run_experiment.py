@@ -9,7 +9,7 @@ import subprocess
 import pytest
 import yaml
 
-from support import REPO
+from support import REPO, DomainPool
 
 pytestmark = pytest.mark.e2e
 
@@ -18,9 +18,12 @@ NODES = ('recorder', 'trajectory_planner', 'serial_inverse_solver', 'servo_plant
          'contour_controller')
 
 
-def run_script(*args, timeout=600):
+def run_script(*args, timeout=600, domain=None):
+    env = dict(os.environ)
+    if domain is not None:
+        env['ROS_DOMAIN_ID'] = str(domain)
     return subprocess.run([str(SCRIPT), *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env=dict(os.environ))
+                          timeout=timeout, env=env)
 
 
 @pytest.fixture(scope='module')
@@ -33,15 +36,22 @@ def short_arc_params(tmp_path_factory):
 
 
 @pytest.fixture(scope='module')
-def bags(tmp_path_factory, short_arc_params):
+def bags(tmp_path_factory, short_arc_params, ros_domain_id, second_domain_id):
+    """The two runs at once, each in a domain of its own (independent graphs)."""
     out = tmp_path_factory.mktemp('runs')
-    results = {}
-    for strategy in ('pid', 'ff_ccc'):
-        bag = out / ('arc_' + strategy)
-        result = run_script('--path', 'arc', '--strategy', strategy, '--out', bag,
-                            '--params', short_arc_params)
-        assert result.returncode == 0, result.stdout + result.stderr
-        results[strategy] = (bag, result)
+    pool = DomainPool([ros_domain_id, second_domain_id])
+    try:
+        futures = {strategy: pool.submit(run_script, '--path', 'arc', '--strategy', strategy,
+                                         '--out', out / ('arc_' + strategy), '--params',
+                                         short_arc_params)
+                   for strategy in ('pid', 'ff_ccc')}
+        results = {}
+        for strategy, future in futures.items():
+            result = future.result(timeout=900)
+            assert result.returncode == 0, result.stdout + result.stderr
+            results[strategy] = (out / ('arc_' + strategy), result)
+    finally:
+        pool.close()
     return results
 
 
