@@ -5,11 +5,12 @@ Every figure is measured in this run, next to its reference:
   machine                 cpus, load average at the start, python, rclpy executor
   pingpong_hz             bare rclpy cross-process ping-pong (bench_pingpong.py:
                           SingleThreadedExecutor.spin on both sides, ServoCommand
-                          messages), measured right before AND right after the graph run
-                          below; the reference is their mean
+                          messages), measured before, between and after the --rounds graph
+                          runs below (median)
   lockstep_steps_hz       the lock-step graph with the recorder at 1 kHz control
                           (scripts/run_experiment.sh, arc, ff_ccc; bench_lockstep.py)
-  lockstep_vs_pingpong    lockstep_steps_hz / pingpong_hz (goal >= 1.0)
+  lockstep_vs_pingpong    per round: the graph run's rate / the mean of the ping-pongs
+                          right before and after it; the median over the rounds (goal >= 1.0)
   batch_rtf, controller_step_us, plant_step_us
                           bench_hotpath.py (the batch loop on the paper's whole arc;
                           goal batch_rtf >= 20)
@@ -64,28 +65,41 @@ def _arc_params(folder, sim_seconds, name):
     return path
 
 
-def lockstep(work, seconds, pingpong_seconds):
-    before = _pingpong(pingpong_seconds)
+def lockstep(work, seconds, pingpong_seconds, rounds):
+    """`rounds` graph runs, each between two ping-pongs (p0 g1 p1 g2 p2 ...): the machine's
+    speed drifts over minutes (a VM's stolen time), so every graph run is compared with the
+    ping-pongs right around it and the figures are the medians over the rounds."""
+    import statistics
     params = _arc_params(work, seconds, 'lockstep.yaml')
-    r = bench_lockstep.run_graph('arc', 'ff_ccc', None, os.path.join(work, 'lockstep'),
-                                 params=params)
-    after = _pingpong(pingpong_seconds)
-    reference = 0.5 * (before['value'] + after['value'])
-    bench_common.emit('pingpong_hz', round(reference, 1), 'round_trips/s',
-                      before=before['value'], after=after['value'],
-                      executor='SingleThreadedExecutor.spin', message='ompr_msgs/ServoCommand',
-                      processes=2, rtt_ms_p50=before['rtt_ms_p50'],
+    pingpongs = [_pingpong(pingpong_seconds)]
+    runs, ratios = [], []
+    for index in range(rounds):
+        r = bench_lockstep.run_graph('arc', 'ff_ccc', None,
+                                     os.path.join(work, 'lockstep%d' % index), params=params)
+        pingpongs.append(_pingpong(pingpong_seconds))
+        reference = 0.5 * (pingpongs[-2]['value'] + pingpongs[-1]['value'])
+        runs.append(r)
+        ratios.append(r['steps_hz'] / reference)
+    values = [p['value'] for p in pingpongs]
+    median_run = sorted(runs, key=lambda r: r['steps_hz'])[len(runs) // 2]
+    bench_common.emit('pingpong_hz', round(statistics.median(values), 1), 'round_trips/s',
+                      runs=values, executor='SingleThreadedExecutor.spin',
+                      message='ompr_msgs/ServoCommand', processes=2,
+                      rtt_ms_p50=statistics.median(p['rtt_ms_p50'] for p in pingpongs),
                       load_average=bench_common.load_average())
-    bench_common.emit('lockstep_steps_hz', round(r['steps_hz'], 1), 'steps/s', path='arc',
+    bench_common.emit('lockstep_steps_hz', round(median_run['steps_hz'], 1), 'steps/s',
+                      runs=[round(r['steps_hz'], 1) for r in runs], path='arc',
                       strategy='ff_ccc', control_rate_hz=1000, recorder=True,
-                      steps=r['steps'], wall_s=r['wall_s'],
-                      sim_s_per_wall_s=round(r['rtf'], 3),
-                      recorded_every_step=r['recorded_all'],
-                      recorded_joint_states=r['counts'].get('/joint_states'),
+                      steps=median_run['steps'], wall_s=median_run['wall_s'],
+                      sim_s_per_wall_s=round(median_run['rtf'], 3),
+                      recorded_every_step=all(r['recorded_all'] for r in runs),
+                      recorded_joint_states=median_run['counts'].get('/joint_states'),
                       executor=os.environ.get('OMPR_EXECUTOR', 'events'),
                       load_average=bench_common.load_average())
-    bench_common.emit('lockstep_vs_pingpong', round(r['steps_hz'] / reference, 3), 'ratio',
-                      goal=1.0)
+    bench_common.emit('lockstep_vs_pingpong', round(statistics.median(ratios), 3), 'ratio',
+                      goal=1.0, rounds=[round(x, 3) for x in ratios],
+                      definition='per round: lockstep_steps_hz / mean of the ping-pongs '
+                      'before and after that graph run; value: the median over the rounds')
 
 
 def hotpath(repeat):
@@ -194,8 +208,10 @@ def main(argv=None):
     parser.add_argument('--quick', action='store_true')
     parser.add_argument('--skip', default='', help='comma separated: lockstep, hotpath, rss, '
                         'soak')
-    parser.add_argument('--lockstep-s', type=float, default=20.5)
-    parser.add_argument('--pingpong-s', type=float, default=10.0)
+    parser.add_argument('--lockstep-s', type=float, default=10.5)
+    parser.add_argument('--pingpong-s', type=float, default=5.0)
+    parser.add_argument('--rounds', type=int, default=3, help='graph runs of the lock-step '
+                        'figure, each between two ping-pongs')
     parser.add_argument('--rss-sim', type=float, default=600.0)
     parser.add_argument('--rss-warmup', type=float, default=10.0)
     parser.add_argument('--soak', type=float, default=60.0)
@@ -204,6 +220,7 @@ def main(argv=None):
     if args.quick:
         args.lockstep_s, args.pingpong_s, args.rss_sim, args.soak, args.repeat = \
             5.5, 3.0, 30.0, 10.0, 1
+        args.rounds = 1
         args.rss_warmup = 3.0
     skip = set(filter(None, args.skip.split(',')))
     domain = bench_common.loopback_environment()
@@ -216,7 +233,7 @@ def main(argv=None):
     work = tempfile.mkdtemp(prefix='ompr_bench_')
     try:
         if 'lockstep' not in skip:
-            lockstep(work, args.lockstep_s, args.pingpong_s)
+            lockstep(work, args.lockstep_s, args.pingpong_s, args.rounds)
         if 'hotpath' not in skip:
             hotpath(args.repeat)
         if 'soak' not in skip:

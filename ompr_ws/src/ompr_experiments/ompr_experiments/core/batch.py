@@ -142,6 +142,7 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
         tool_angular_velocity = np.empty((steps + 1, 3))
         errors = np.empty((4, steps, 3))
         rho = np.empty(steps)
+    command = PlantCommand(position_reference=None)
     started = _time.monotonic()
     next_report = 0.1
     for k in range(steps + 1):
@@ -167,9 +168,12 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
             errors[2, k] = out.leg_tracking_error
             errors[3, k] = out.compensation_world
             rho[k] = out.curvature_radius
-        state = plant.step(PlantCommand(out.position_reference, out.compensation,
-                                        out.velocity_feedforward, out.torque_feedforward,
-                                        step_index=k))
+        command.position_reference = out.position_reference
+        command.compensation = out.compensation
+        command.velocity_feedforward = out.velocity_feedforward
+        command.torque_feedforward = out.torque_feedforward
+        command.step_index = k
+        plant.step(command, out=state)          # in place: no state allocated per step
         if progress is not None and k >= next_report * steps:
             progress(k / steps)
             next_report += 0.1

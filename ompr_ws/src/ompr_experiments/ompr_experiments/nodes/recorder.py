@@ -68,7 +68,7 @@ _QUIET = 0.05               # s without a message that ends the drain
 PARAMETER_NAMES = ('output', 'topics', 'run_id', 'strategy', 'path', 'mode', 'seed',
                    'control_rate', 'robot_file', 'gains_file', 'parameters_yaml',
                    'parameters_file', 'chunk_size', 'snapshot_period', 'drain_timeout',
-                   'capture', 'capture_period', 'max_queue')
+                   'capture', 'capture_period', 'nice', 'max_queue')
 
 
 class RecorderError(RuntimeError):
@@ -256,6 +256,11 @@ class Recorder(Node):
             'the graph never waits for it; the histories hold 1000 messages per topic); 0: '
             'take each message as it comes',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.1, step=0.0)])
+        self.nice = p('nice', 10, 'scheduling niceness of every thread of the recorder process '
+                      '(Linux, applied by main()): on a busy CPU the plant and the controller '
+                      'run first, the recorder catches up from its reader histories; 0 '
+                      'leaves it as started',
+                      integer_range=[IntegerRange(from_value=0, to_value=19, step=1)])
         self.max_queue = p('max_queue', 200000, 'messages buffered between capture and writer '
                            'before new ones are dropped (and counted)',
                            integer_range=[IntegerRange(from_value=100, to_value=10 ** 8,
@@ -659,6 +664,25 @@ class Recorder(Node):
         return super().destroy_node()
 
 
+def lower_priority(nice):
+    """Raise the niceness of every thread of this process to at least `nice` (Linux: the
+    niceness is per thread, so a process-wide nice() would miss the DDS and recorder
+    threads already running). Returns the number of threads changed."""
+    try:
+        threads = [int(tid) for tid in os.listdir('/proc/self/task')]
+    except OSError:                      # not Linux
+        return 0
+    changed = 0
+    for tid in threads:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+                changed += 1
+        except OSError:                  # the thread has ended meanwhile
+            pass
+    return changed
+
+
 def _size(size):
     from ompr_experiments.core.bag_info import format_file_size
     return format_file_size(size)
@@ -683,6 +707,8 @@ def main(args=None):
             node = Recorder()
         except RecorderError:
             return EXIT_INVALID_PARAMETER           # already logged by the node
+        if node.nice > 0:
+            lower_priority(node.nice)
         # The executor only runs the discovery timer, the parameter services and, with
         # use_sim_time, rclpy's /clock subscription (a message per control step): the
         # EventsExecutor (ros_common.make_executor) wakes for it at a fraction of the
