@@ -2,7 +2,8 @@
 """The benchmark of issue 7 (benchmarks/run.sh): one JSON line per figure on stdout.
 
 Every figure is measured in this run, next to its reference:
-  machine                 cpus, load average at the start, python, rclpy executor
+  machine                 cpus, load average at the start, python, rclpy executor, and
+                          python_loop_s: a pure-Python CPU speed reference
   pingpong_hz             bare rclpy cross-process ping-pong (bench_pingpong.py:
                           SingleThreadedExecutor.spin on both sides, ServoCommand
                           messages), measured before, between and after the --rounds graph
@@ -51,6 +52,17 @@ def _pingpong(duration):
                           os.environ['ROS_DOMAIN_ID']], capture_output=True, text=True,
                          timeout=300, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _python_loop_s():
+    """CPU speed reference: best of 3 of `sum(range(10**7))` in s. Wall-clock figures of
+    two runs compare only at similar values (a VM whose host steals its CPU shows it)."""
+    best = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        sum(range(10 ** 7))
+        best = min(best, time.perf_counter() - start)
+    return round(best, 3)
 
 
 def _arc_params(folder, sim_seconds, name):
@@ -226,6 +238,7 @@ def main(argv=None):
     domain = bench_common.loopback_environment()
     import platform
     bench_common.emit('machine', platform.machine(), '', cpus=os.cpu_count(),
+                      python_loop_s=_python_loop_s(),
                       python=platform.python_version(),
                       executor=os.environ.get('OMPR_EXECUTOR', 'events'),
                       ros_domain_id=domain, load_average=bench_common.load_average(),

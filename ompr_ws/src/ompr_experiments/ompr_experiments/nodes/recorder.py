@@ -256,10 +256,11 @@ class Recorder(Node):
             'the graph never waits for it; the histories hold 1000 messages per topic); 0: '
             'take each message as it comes',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.1, step=0.0)])
-        self.nice = p('nice', 10, 'scheduling niceness of every thread of the recorder process '
-                      '(Linux, applied by main()): on a busy CPU the plant and the controller '
-                      'run first, the recorder catches up from its reader histories; 0 '
-                      'leaves it as started',
+        self.nice = p('nice', 0, 'scheduling niceness for every thread of the recorder process '
+                      '(Linux, applied by main()); e.g. 10: on a busy CPU the plant and the '
+                      'controller run first, but a recorder starved for longer than its '
+                      '1000-deep reader histories last loses the oldest messages; 0 leaves '
+                      'it as started',
                       integer_range=[IntegerRange(from_value=0, to_value=19, step=1)])
         self.max_queue = p('max_queue', 200000, 'messages buffered between capture and writer '
                            'before new ones are dropped (and counted)',
