@@ -15,15 +15,14 @@ from sensor_msgs.msg import JointState
 
 from ompr_kinematics.core.frames import quaternion_from_matrix
 from ompr_kinematics.core.robot_model import AXIS_NAMES
-from ompr_kinematics.wire import (CdrError, JointStateReader, MessageImage, read_joint_state,
-                                  read_servo_command)
+from ompr_kinematics.wire import (STAMP_FIELDS, CdrError, JointStateReader, MessageImage,
+                                  read_joint_state, read_servo_command)
 from ompr_msgs.msg import ServoCommand
 from ompr_sim_plant.conversions import StateImages, read_servo_command_bytes
 from ompr_sim_plant.core.plant import PlantState
 
 from support import REPO
 
-STAMP = {'sec': ('header.stamp.sec', 'i4', 1), 'nanosec': ('header.stamp.nanosec', 'u4', 1)}
 
 
 @pytest.fixture(scope='module')
@@ -47,7 +46,7 @@ def _joint_state(names, frame_id=''):
 
 def test_joint_state_image_is_the_message_for_rclpy_and_rosbags(typestore):
     image = MessageImage(_joint_state(AXIS_NAMES), serialize_message, dict(
-        STAMP, position=('position', 'f8', 5), velocity=('velocity', 'f8', 5),
+        STAMP_FIELDS, position=('position', 'f8', 5), velocity=('velocity', 'f8', 5),
         effort=('effort', 'f8', 5)))
     assert not image.fields['position'].any()             # fields start at zero
     image.fields['sec'][0] = 12
@@ -163,24 +162,24 @@ def test_plant_state_images_carry_the_state(typestore):
     state.tool_velocity[:] = [0.035, 0.0, -0.001]
     state.tool_angular_velocity[:] = [0.0, 0.01, 0.02]
     images.fill(state, 1_000_000)
-    joint = deserialize_message(images.joint_bytes(), JointState)
+    joint = deserialize_message(images.joint.to_bytes(), JointState)
     assert (joint.header.stamp.sec, joint.header.stamp.nanosec) == (1, 234_000_000)
     assert list(joint.effort) == state.effort.tolist()
-    pose = typestore.deserialize_cdr(images.pose_bytes(), 'geometry_msgs/msg/PoseStamped')
+    pose = typestore.deserialize_cdr(images.pose.to_bytes(), 'geometry_msgs/msg/PoseStamped')
     assert pose.header.frame_id == 'world' and pose.header.stamp.nanosec == 234_000_000
     p, o = pose.pose.position, pose.pose.orientation
     assert [p.x, p.y, p.z] == [0.01, -0.02, -0.9]
     q = np.array([o.x, o.y, o.z, o.w])
     assert np.allclose(q * np.sign(q[3]), rotation.as_quat() * np.sign(rotation.as_quat()[3]),
                        atol=1e-12)
-    twist = deserialize_message(images.twist_bytes(), TwistStamped).twist
+    twist = deserialize_message(images.twist.to_bytes(), TwistStamped).twist
     assert [twist.linear.x, twist.linear.z, twist.angular.z] == [0.035, -0.001, 0.02]
-    clock = deserialize_message(images.clock_bytes(), Clock).clock
+    clock = deserialize_message(images.clock.to_bytes(), Clock).clock
     assert (clock.sec, clock.nanosec) == (1, 234_000_000)
     state.tool_rotation[:] = np.nan                 # not finite: the orientation is kept
     state.step_index = 1235
     images.fill(state, 1_000_000)
-    again = deserialize_message(images.pose_bytes(), PoseStamped).pose.orientation
+    again = deserialize_message(images.pose.to_bytes(), PoseStamped).pose.orientation
     assert [again.x, again.y, again.z, again.w] == q.tolist()
 
 

@@ -30,7 +30,7 @@ import struct
 
 import numpy as np
 
-__all__ = ['CdrError', 'MessageImage', 'Stamp', 'Header', 'JointStateView',
+__all__ = ['CdrError', 'STAMP_FIELDS', 'MessageImage', 'Stamp', 'Header', 'JointStateView',
            'ServoCommandView', 'JointStateReader', 'read_joint_state', 'read_servo_command']
 
 _CDR_LE = b'\x00\x01'          # encapsulation kind CDR, little endian (options follow)
@@ -38,6 +38,11 @@ _ORIGIN = 4                    # CDR alignment origin: after the encapsulation h
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 _U64 = struct.Struct('<Q')
+
+
+# MessageImage fields of a std_msgs/Header stamp
+STAMP_FIELDS = {'sec': ('header.stamp.sec', 'i4', 1),
+                'nanosec': ('header.stamp.nanosec', 'u4', 1)}
 
 
 class CdrError(ValueError):
@@ -71,7 +76,8 @@ class MessageImage:
     sequence of that length, which the message must already have), or a tuple of `count`
     scalar paths that the serializer writes one after the other (e.g. a Point's x, y, z).
     `serialize`: a function message -> bytes (rclpy.serialization.serialize_message). The
-    fields start at zero; `fields[name]` are little-endian views into `buffer` (write with [:] = ...).
+    fields start at zero; `fields[name]` are little-endian views into `buffer` (write them
+    with `[:] = ...`).
     """
 
     def __init__(self, msg, serialize, fields):

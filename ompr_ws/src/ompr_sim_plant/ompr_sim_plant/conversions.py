@@ -11,20 +11,24 @@ from sensor_msgs.msg import JointState
 from ompr_msgs.msg import ServoCommand
 
 from ompr_kinematics.core.frames import quaternion_from_matrix
-from ompr_kinematics.wire import CdrError, MessageImage, read_servo_command
+from ompr_kinematics.wire import STAMP_FIELDS, CdrError, MessageImage, read_servo_command
 
 from .core.plant import MODE_HOLD, MODE_RUN, PlantCommand
 
-__all__ = ['stamp_of_step', 'servo_command_to_plant', 'ServoCommandReader', 'StateImages',
-           'read_servo_command_bytes']
+__all__ = ['sim_time_of_step', 'stamp_of_step', 'servo_command_to_plant',
+           'ServoCommandReader', 'StateImages', 'read_servo_command_bytes']
 
 NS_PER_S = 1_000_000_000
 
 
+def sim_time_of_step(k, period_ns):
+    """(sec, nanosec) of sim time k * T (T = period_ns), exact integer nanoseconds."""
+    return divmod(int(k) * int(period_ns), NS_PER_S)
+
+
 def stamp_of_step(k, period_ns, stamp):
     """Write sim time k * T (T = period_ns) into a builtin_interfaces/Time `stamp`."""
-    t = int(k) * int(period_ns)
-    stamp.sec, stamp.nanosec = divmod(t, NS_PER_S)
+    stamp.sec, stamp.nanosec = sim_time_of_step(k, period_ns)
     return stamp
 
 
@@ -88,12 +92,11 @@ class StateImages:
     sensor_msgs/JointState (names `names`, measured position / velocity, effort),
     geometry_msgs/PoseStamped (the true tool point S and the tool frame, z = w, world) and
     TwistStamped (tool point velocity and angular velocity, world), rosgraph_msgs/Clock.
-    `fill(state, period_ns)` writes state k (stamps k * T) into all four; the `*_bytes()`
-    methods return what to publish. `serialize`: rclpy.serialization.serialize_message."""
+    `fill(state, period_ns)` writes state k (stamps k * T) into all four; publish
+    `joint.to_bytes()` etc. `serialize`: rclpy.serialization.serialize_message."""
 
     def __init__(self, serialize, names):
-        stamp = {'sec': ('header.stamp.sec', 'i4', 1),
-                 'nanosec': ('header.stamp.nanosec', 'u4', 1)}
+        stamp = STAMP_FIELDS
         n = len(names)
         joint = JointState()
         joint.name = list(names)
@@ -123,7 +126,7 @@ class StateImages:
         self._e = self.joint.fields['effort']
 
     def fill(self, state, period_ns):
-        sec, nanosec = divmod(int(state.step_index) * int(period_ns), NS_PER_S)
+        sec, nanosec = sim_time_of_step(state.step_index, period_ns)
         for sec_view, nanosec_view in self._stamps:
             sec_view[0] = sec
             nanosec_view[0] = nanosec
@@ -137,18 +140,6 @@ class StateImages:
         twist = self._twist
         twist[0:3] = state.tool_velocity
         twist[3:6] = state.tool_angular_velocity
-
-    def joint_bytes(self):
-        return self.joint.to_bytes()
-
-    def pose_bytes(self):
-        return self.pose.to_bytes()
-
-    def twist_bytes(self):
-        return self.twist.to_bytes()
-
-    def clock_bytes(self):
-        return self.clock.to_bytes()
 
 
 def read_servo_command_bytes(data):

@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
 from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM, check_parameters, run_node
-from ompr_kinematics.wire import CdrError, JointStateReader, MessageImage
+from ompr_kinematics.wire import STAMP_FIELDS, CdrError, JointStateReader, MessageImage
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
 
 from ompr_contour_ctrl.core.controller import ContourController
@@ -36,9 +36,7 @@ FAULTS = FAULT_QOS
 # any node starts; tests/node/test_unknown_parameters.py keeps it in sync).
 PARAMETER_NAMES = ('strategy', 'robot_file', 'gains_file', 'control_rate', 'wait_for_recorder')
 _AXIS_LIST = list(AXIS_NAMES)
-_STAMP_FIELDS = {'sec': ('header.stamp.sec', 'i4', 1),
-                 'nanosec': ('header.stamp.nanosec', 'u4', 1),
-                 'step_index': ('step_index', 'u8', 1)}
+_STAMP_FIELDS = dict(STAMP_FIELDS, step_index=('step_index', 'u8', 1))
 _COMMAND_FIELDS = ('position_reference', 'compensation', 'velocity_feedforward',
                    'torque_feedforward')
 _ERROR_FIELDS = {'error_frenet': 3, 'error_world': 3, 'magnitude': 1,

@@ -18,8 +18,8 @@ batch, not per message; the reader histories hold 1000 messages); a writer threa
 appends the queue to the MCAP chunk and writes a chunk (about `chunk_size` bytes) to the
 file when full and every `snapshot_period` seconds, together with a metadata.yaml
 snapshot (bounded memory; after SIGKILL every written chunk is recoverable with
-`bag_tool repair`). With
-`capture:=executor` ordinary subscription callbacks fill the queue instead.
+`bag_tool repair`). With `capture:=executor` ordinary subscription callbacks fill the
+queue instead.
 
 SIGINT / SIGTERM: keeps taking messages until none came for 50 ms (at most
 `drain_timeout`), closes the bag (summary, metadata.yaml) and exits 0.

@@ -422,11 +422,11 @@ class ServoPlantNode(Node):
         s = self.state
         images = self.images
         images.fill(s, self.period_ns)
-        self.joint_pub.publish(images.joint_bytes())
-        self.pose_pub.publish(images.pose_bytes())
-        self.twist_pub.publish(images.twist_bytes())
+        self.joint_pub.publish(images.joint.to_bytes())
+        self.pose_pub.publish(images.pose.to_bytes())
+        self.twist_pub.publish(images.twist.to_bytes())
         if self.clock_wanted:
-            self.clock_pub.publish(images.clock_bytes())
+            self.clock_pub.publish(images.clock.to_bytes())
         self.last_publish = now
         if not republish:
             self.state_time = now
