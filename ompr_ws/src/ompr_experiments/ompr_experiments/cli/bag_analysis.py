@@ -5,6 +5,7 @@ tool pose (/ompr/tool_pose) against the exact reference path rebuilt from the re
 task reference, independent of the controller's own estimate (/ompr/contour_error).
 """
 
+import contextlib
 import csv
 import json
 import math
@@ -13,7 +14,7 @@ import sys
 
 import numpy as np
 
-from ompr_experiments.bag_reader import BagReadError, read_messages, read_run
+from ompr_experiments.bag_reader import BagReadError, read_run
 from ompr_experiments.core import metrics, paper_results
 
 
@@ -166,35 +167,42 @@ def _flatten(prefix, value, row):
 
 
 def _write_csv(path, rows):
-    columns = []
-    for row in rows:
-        for key in row:
-            if key not in columns:
-                columns.append(key)
+    """Write dict rows with the first row's keys as the CSV columns; the row count."""
+    count, writer = 0, None
     with open(path, 'w', newline='', encoding='utf-8') as stream:
-        writer = csv.DictWriter(stream, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
+        for row in rows:
+            if writer is None:
+                writer = csv.DictWriter(stream, fieldnames=list(row))
+                writer.writeheader()
+            writer.writerow(row)
+            count += 1
+    return count
 
 
 def _sample_rows(samples, names):
-    """Per-sample rows of a reference trajectory (TaskSamples/JointSamples)."""
-    rows = []
+    """Per-sample rows of a reference trajectory (TaskSamples/JointSamples), one at a time."""
     for k in range(samples.sample_count):
         row = {'time': float(samples.time[k])}
         for field, labels in names:
             values = np.atleast_1d(getattr(samples, field)[k])
             for label, value in zip(labels, values):
                 row['%s.%s' % (field, label)] = float(value)
-        rows.append(row)
-    return rows
+        yield row
+
+
+def _csv_name(out, topic):
+    return os.path.join(out, topic.strip('/').replace('/', '__') + '.csv')
 
 
 def export(args):
+    """One CSV per topic, written as the bag is read (log-time order): a row per message
+    (log_time_ns, then the message's flattened fields; the columns are the first
+    message's), a row per sample for the task and joint references (the last one)."""
+    from ompr_experiments.bag_reader import TYPES, iter_messages
     from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
     from ompr_kinematics.core.robot_model import AXIS_NAMES
     try:
-        messages = read_messages(args.bag)
+        messages = iter_messages(args.bag, args.topics or sorted(TYPES))
     except BagReadError as error:
         return _fail('export', error)
     os.makedirs(args.out, exist_ok=True)
@@ -205,24 +213,43 @@ def export(args):
     joint_fields = [(f, AXIS_NAMES) for f in ('position', 'velocity', 'acceleration')]
     joint_fields += [('platform_position', xyz), ('up_length', ('m',)),
                      ('jacobian_condition', ('1',))]
-    for topic, items in sorted(messages.items()):
-        if args.topics and topic not in args.topics:
-            continue
-        if not items:
-            continue
-        name = topic.strip('/').replace('/', '__') + '.csv'
-        if topic == '/ompr/task_reference':
-            rows = _sample_rows(msg_to_task_samples(items[-1][1]), task_fields)
-        elif topic == '/ompr/joint_reference':
-            rows = _sample_rows(msg_to_joint_samples(items[-1][1]), joint_fields)
-        else:
-            rows = []
-            for log_time, message in items:
+    references = {'/ompr/task_reference': (msg_to_task_samples, task_fields),
+                  '/ompr/joint_reference': (msg_to_joint_samples, joint_fields)}
+    latest = {}                     # reference topic -> its last message
+    writers, counts = {}, {}        # topic -> csv.DictWriter, rows written
+    with contextlib.ExitStack() as files:
+        try:
+            for topic, log_time, message in messages:
+                if topic in references:
+                    latest[topic] = message
+                    continue
                 row = {'log_time_ns': log_time}
                 _flatten('', message, row)
-                rows.append(row)
-        _write_csv(os.path.join(args.out, name), rows)
-        print('%s: %d rows -> %s' % (topic, len(rows), os.path.join(args.out, name)))
+                writer = writers.get(topic)
+                if writer is None:
+                    stream = files.enter_context(open(_csv_name(args.out, topic), 'w',
+                                                      newline='', encoding='utf-8'))
+                    writer = writers[topic] = csv.DictWriter(stream, fieldnames=list(row))
+                    writer.writeheader()
+                    counts[topic] = 0
+                try:
+                    writer.writerow(row)
+                except ValueError:
+                    extra = [key for key in row if key not in writer.fieldnames]
+                    raise BagReadError(
+                        '%s: the message at log time %d ns has fields the first one has not '
+                        '(%s); the CSV columns are the first message\'s'
+                        % (topic, log_time, ', '.join(extra))) from None
+                counts[topic] += 1
+        except BagReadError as error:
+            return _fail('export', '%s (the CSV files in %s are incomplete)'
+                         % (error, args.out))
+    for topic, message in latest.items():
+        convert, fields = references[topic]
+        counts[topic] = _write_csv(_csv_name(args.out, topic),
+                                   _sample_rows(convert(message), fields))
+    for topic in sorted(counts):
+        print('%s: %d rows -> %s' % (topic, counts[topic], _csv_name(args.out, topic)))
     return 0
 
 
