@@ -105,6 +105,7 @@ def lockstep(work, seconds, pingpong_seconds, rounds):
                       steps=median_run['steps'], wall_s=median_run['wall_s'],
                       sim_s_per_wall_s=round(median_run['rtf'], 3),
                       recorded_every_step=all(r['recorded_all'] for r in runs),
+                      recorder_lost=[r['recorder_lost'] for r in runs],
                       recorded_joint_states=median_run['counts'].get('/joint_states'),
                       executor=os.environ.get('OMPR_EXECUTOR', 'events'),
                       load_average=bench_common.load_average())

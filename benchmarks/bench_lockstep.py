@@ -55,7 +55,11 @@ def run_graph(path, strategy, duration, out_dir, params=None, executor=None, rat
     meta = yaml.safe_load(open(os.path.join(out_dir, 'metadata.yaml'), encoding='utf-8'))
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
+    recorder_log = os.path.join(out_dir, 'logs', 'recorder.log')
+    lost = re.search(r'the bag lacks (\d+) message', open(recorder_log, encoding='utf-8').read()) \
+        if os.path.exists(recorder_log) else None
     return {'steps': steps, 'sim_s': sim, 'wall_s': wall, 'steps_hz': steps / wall,
+            'recorder_lost': int(lost.group(1)) if lost else 0,
             'rtf': sim / wall, 'log': log, 'counts': counts,
             'recorded_all': counts.get('/joint_states', 0) >= steps + 1 and
             counts.get('/ompr/servo_command', 0) >= steps}
@@ -80,6 +84,7 @@ def main(argv=None):
                           recorder=True, steps=r['steps'], wall_s=r['wall_s'],
                           sim_s_per_wall_s=round(r['rtf'], 3),
                           recorded_every_step=r['recorded_all'],
+                          recorder_lost=r['recorder_lost'],
                           executor=args.executor or os.environ.get('OMPR_EXECUTOR', 'events'),
                           load_average=bench_common.load_average())
         if args.keep:

@@ -5,6 +5,13 @@
   shared-memory transport, no built-in transports, discovery through the initial peer
   127.0.0.1. scripts/env.sh points FASTRTPS_DEFAULT_PROFILES_FILE here unless
   OMPR_ALLOW_NETWORK=1.
+
+  Socket buffers of 4 MiB and a writer heartbeat every 50 ms: at 1 kHz the recorder takes
+  six messages a step on one socket, and the kernel's default receive buffer (208 KiB)
+  holds about 35 steps. A recorder descheduled for longer overflowed it; the reliable
+  writers' next heartbeat (Fast DDS default: 3 s) came long after their KEEP_LAST history
+  (100 samples, 0.1 s) had moved on, so the samples were lost, not repaired (docs/bags.md).
+  Linux caps the buffers at net.core.rmem_max / wmem_max without an error.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -17,6 +24,8 @@
              participants in a domain (the graph's 5 nodes plus a test or a tool), two
              participants of id >= 4 never discovered each other -->
         <maxInitialPeersRange>32</maxInitialPeersRange>
+        <sendBufferSize>4194304</sendBufferSize>
+        <receiveBufferSize>4194304</receiveBufferSize>
         <interfaceWhiteList>
           <address>127.0.0.1</address>
         </interfaceWhiteList>
@@ -59,5 +68,16 @@
         </builtin>
       </rtps>
     </participant>
+
+    <!-- reliable writers announce what they hold every 50 ms (default 3 s): a reader
+         that missed a sample asks for it again while the writer still has it -->
+    <data_writer profile_name="ompr_default_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>50000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

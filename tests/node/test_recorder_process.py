@@ -1,6 +1,8 @@
-"""The installed recorder executable: SIGTERM/SIGINT close the bag, SIGKILL is repairable."""
+"""The installed recorder executable: SIGTERM/SIGINT close the bag, SIGKILL is repairable,
+messages the middleware lost are counted and named."""
 
 import os
+import re
 import signal
 import subprocess
 
@@ -48,9 +50,9 @@ def _message(k):
 class _Graph:
     """A publisher of /joint_states and a listener of the recorder's run description."""
 
-    def __init__(self, context):
+    def __init__(self, context, qos=STREAM):
         self.node = Node('recorder_process_test', context=context)
-        self.publisher = self.node.create_publisher(JointState, '/joint_states', STREAM)
+        self.publisher = self.node.create_publisher(JointState, '/joint_states', qos)
         self.descriptions = []
         self.node.create_subscription(RunDescription, '/ompr/run_description',
                                       self.descriptions.append, LATCHED)
@@ -177,3 +179,43 @@ def test_killed_recorder_is_repairable(ros_context, spin_until, tmp_path):
     info = subprocess.run([str(installed_executable('ompr_experiments', 'bag_tool')), 'info',
                            str(bag_dir)], capture_output=True, text=True, timeout=60)
     assert 'Messages:          %d' % (N + 1) in info.stdout
+
+
+def test_messages_lost_in_the_middleware_are_reported(ros_context, spin_until, tmp_path):
+    """A recorder stopped (SIGSTOP) while a writer with a 10-sample history sends 20 000
+    samples cannot get most of them back: the bag lacks them, and the recorder says how
+    many, per topic, from the middleware's message-lost status (recorded + lost = sent)."""
+    bag_dir = tmp_path / 'lost_run'
+    sent_count = 20000
+    process = _start(bag_dir)
+    graph = _Graph(ros_context, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        graph.wait_for_recorder(spin_until, process, bag_dir)
+        process.send_signal(signal.SIGSTOP)
+        try:
+            for k in range(sent_count):
+                graph.publisher.publish(_message(k))
+        finally:
+            process.send_signal(signal.SIGCONT)
+        # acknowledged: the recorder has every sample it can still get, or knows it lost it
+        assert graph.publisher.wait_for_all_acked(Duration(seconds=60))
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        graph.close()
+    assert process.returncode == 0, output
+    counts, received = _joint_states(bag_dir)
+    recorded = counts['/joint_states']
+    lost = re.search(r'/joint_states +(\d+)  \((\d+) lost\)', output)
+    assert lost, output[-3000:]
+    assert int(lost.group(1)) == recorded
+    assert int(lost.group(2)) > 0 and recorded + int(lost.group(2)) == sent_count, output
+    assert 'the bag lacks %s message(s) the middleware lost (/joint_states %s)' % (
+        lost.group(2), lost.group(2)) in output
+    assert 'lost in the middleware' in output
+    # what was recorded is intact and in order
+    stamps = [m.header.stamp.sec for m in received]
+    assert stamps == sorted(stamps) and received[-1] == _message(sent_count - 1)

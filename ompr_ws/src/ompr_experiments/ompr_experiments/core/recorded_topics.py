@@ -5,7 +5,10 @@ publisher offers (table of architecture.md) and the QoS the recorder requests, c
 match every such publisher: reliable where the publisher is reliable, best effort for
 /clock (a reliable request would not match rclpy's best-effort clock publisher),
 transient local for the latched topics so a recorder started late still gets their last
-sample, and a deep reader history so a busy recorder does not lose samples.
+sample, and keep-all reader histories for the streams so that a busy recorder does not
+lose samples it already received (a keep-last history drops its oldest sample without a
+word when the capture thread falls behind; the recorder's own queue, `max_queue`, is the
+bound then).
 """
 
 import dataclasses
@@ -29,10 +32,10 @@ class GraphTopic:
         return self.durability == 'transient_local'
 
     def request_depth(self):
-        """History depth of the recorder's subscription."""
+        """History depth of the recorder's subscription; None: keep all."""
         if self.latched:
             return max(self.depth, 10)
-        return 1000
+        return None
 
     def offered_profile(self):
         """The profile the publisher reports through the graph (Fast DDS reports history

@@ -41,6 +41,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -64,6 +65,8 @@ _DISCOVERY_PERIOD = 0.1     # s, graph checks (also bounds the reaction time to 
 _WRITER_PERIOD = 0.02       # s, how often the writer thread drains the queue
 _CAPTURE_WAIT_NS = 200_000_000
 _QUIET = 0.05               # s without a message that ends the drain
+_LOST_POLL = 0.5            # s between polls of the middleware's message-lost status
+_LOST_WARN_PERIOD = 5.0     # s between two warnings about lost messages
 # Every parameter the node declares (checked by prepare_run and check_parameters).
 PARAMETER_NAMES = ('output', 'topics', 'run_id', 'strategy', 'path', 'mode', 'seed',
                    'control_rate', 'robot_file', 'gains_file', 'parameters_yaml',
@@ -102,8 +105,10 @@ def offered_profile(qos):
 
 
 def _request_qos(reliability, durability, depth):
+    """The recorder's subscription QoS; depth None: keep all (recorded_topics)."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_ALL if depth is None else HistoryPolicy.KEEP_LAST,
+        depth=1000 if depth is None else depth,
         reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
                      else ReliabilityPolicy.BEST_EFFORT),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if durability == 'transient_local'
@@ -155,7 +160,7 @@ class _Stream:
     """One recorded topic: its subscription and what the bag needs to know about it."""
 
     __slots__ = ('name', 'type', 'msg_class', 'request', 'expected_offer', 'handle',
-                 'subscription', 'pointer', 'received', 'registered')
+                 'subscription', 'pointer', 'received', 'registered', 'lost_event', 'lost')
 
     def __init__(self, name, type_name, msg_class, request, expected_offer):
         self.name = name
@@ -168,6 +173,8 @@ class _Stream:
         self.pointer = None
         self.received = 0
         self.registered = False
+        self.lost_event = None       # rcl message-lost event of `handle` (capture thread)
+        self.lost = 0                # messages the middleware reports lost to this reader
 
 
 class Recorder(Node):
@@ -187,6 +194,8 @@ class Recorder(Node):
         self._pending_topics = []
         self._received = 0
         self._dropped = 0
+        self._lost = 0
+        self._lost_warned = -_LOST_WARN_PERIOD
         self.failed = False
         self.error = None
         self.final_metadata = None
@@ -391,15 +400,49 @@ class Recorder(Node):
                 stream.handle = _rclpy.Subscription(self.handle, stream.msg_class, stream.name,
                                                     stream.request.get_c_qos_profile())
             stream.pointer = stream.handle.pointer
+            try:        # DDS's sample-lost status: what never reached this reader
+                stream.lost_event = _rclpy.EventHandle(
+                    stream.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
+            except Exception:                   # an rmw without the event
+                stream.lost_event = None
         else:
             stream.subscription = self.create_subscription(
                 stream.msg_class, stream.name, self._make_callback(stream), stream.request,
-                raw=True)
+                raw=True, event_callbacks=SubscriptionEventCallbacks(
+                    message_lost=lambda info, stream=stream: self._on_lost(
+                        stream, info.total_count_change)))
 
     def _make_callback(self, stream):
         def callback(data, info):
             self._enqueue(stream, data, info)
         return callback
+
+    def _on_lost(self, stream, count):
+        """The middleware reports `count` more messages of `stream` lost to the recorder (a
+        reliable writer dropped them from its history before they were delivered: the
+        recorder's process or its socket buffer fell behind). They are not in the bag."""
+        if count <= 0:
+            return
+        stream.lost += count
+        self._lost += count
+        now = time.monotonic()
+        if now - self._lost_warned >= _LOST_WARN_PERIOD:
+            self._lost_warned = now
+            self.get_logger().warning(
+                'lost %d message(s) in the middleware so far (%s): they never reached the '
+                'recorder and are not in the bag; the machine is too loaded or the socket '
+                'buffers too small (docs/bags.md)' % (self._lost, ', '.join(
+                    '%s %d' % (s.name, s.lost) for s in self._streams if s.lost)))
+
+    def _poll_lost(self, streams):
+        for stream in streams:
+            event = stream.lost_event
+            if event is None:
+                continue
+            with event:
+                status = event.take_event()
+            if status is not None:
+                self._on_lost(stream, int(status.total_count_change))
 
     def _receive_time(self, middleware_time):
         """rosbag2's rule: node clock with use_sim_time, else the middleware's time."""
@@ -479,7 +522,7 @@ class Recorder(Node):
                                      for i in infos])
             try:
                 stream = _Stream(name, type_name, _message_class(type_name),
-                                 _request_qos(request[0], request[1], 1000), None)
+                                 _request_qos(request[0], request[1], None), None)
                 self._subscribe(stream)
             except (RecorderError, schema_mod.SchemaError) as error:
                 self.get_logger().error('cannot record %s: %s' % (name, error))
@@ -508,6 +551,10 @@ class Recorder(Node):
                     stack.enter_context(self.context.handle)
                     wait_set = _rclpy.WaitSet(len(streams), 1, 0, 0, 0, 0, self.context.handle)
                     by_pointer = {s.pointer: s for s in streams}
+                    for stream in streams:
+                        if stream.lost_event is not None:
+                            stack.enter_context(stream.lost_event)
+                    next_lost_poll = time.monotonic() + _LOST_POLL
                     while not self._capture_stop and generation == self._capture_generation:
                         wait_set.clear_entities()
                         for stream in streams:
@@ -525,6 +572,9 @@ class Recorder(Node):
                                 if taken is None:
                                     break
                                 self._enqueue(stream, taken[0], taken[1])
+                        if time.monotonic() >= next_lost_poll:
+                            self._poll_lost(streams)
+                            next_lost_poll = time.monotonic() + _LOST_POLL
                         if period > 0.0:
                             # batches: a message waits at most `period` in the history
                             time.sleep(period)
@@ -570,7 +620,17 @@ class Recorder(Node):
 
     @property
     def dropped_count(self):
+        """Messages the recorder took but could not queue (max_queue full)."""
         return self._dropped
+
+    @property
+    def lost_count(self):
+        """Messages the middleware reports lost before they reached the recorder."""
+        return self._lost
+
+    def topic_lost_counts(self):
+        """{topic: messages lost in the middleware} of the topics that lost any."""
+        return {s.name: s.lost for s in self._streams if s.lost}
 
     @property
     def written_count(self):
@@ -619,6 +679,8 @@ class Recorder(Node):
                 self._fail('the writer thread did not stop')
         with contextlib.suppress(Exception):
             self.destroy_timer(self._discovery_timer)
+        with contextlib.suppress(Exception):
+            self._poll_lost([s for s in self._streams if s.handle is not None])
         self._teardown_streams()
         try:
             self._drain_queue()
@@ -628,17 +690,28 @@ class Recorder(Node):
             return None
         self.final_metadata = metadata
         counts = {t.name: t.message_count for t in metadata.topics}
+        lost = self.topic_lost_counts()
         self.get_logger().info(
-            'closed %s: %d messages, %d topics, %.3f s, %s%s' % (
+            'closed %s: %d messages, %d topics, %.3f s, %s%s%s' % (
                 self.bag_dir, metadata.message_count, len(counts),
                 metadata.duration_ns * 1e-9, _size(metadata.bag_size),
-                (', %d dropped (queue full)' % self._dropped) if self._dropped else ''))
+                (', %d dropped (queue full)' % self._dropped) if self._dropped else '',
+                (', %d lost in the middleware' % self._lost) if self._lost else ''))
         for name in sorted(counts):
-            self.get_logger().info('  %-28s %d' % (name, counts[name]))
+            self.get_logger().info('  %-28s %d%s' % (name, counts[name], (
+                '  (%d lost)' % lost[name]) if name in lost else ''))
+        if self._lost:
+            self.get_logger().warning(
+                'the bag lacks %d message(s) the middleware lost (%s)' % (
+                    self._lost, ', '.join('%s %d' % item for item in sorted(lost.items()))))
         return metadata
 
     def _teardown_streams(self):
         for stream in self._streams:
+            if stream.lost_event is not None:
+                with contextlib.suppress(Exception):
+                    stream.lost_event.destroy_when_not_in_use()
+                stream.lost_event = None
             if stream.handle is not None:
                 with contextlib.suppress(Exception):
                     stream.handle.destroy_when_not_in_use()
