@@ -616,3 +616,23 @@ def test_nearest_within_a_window_picks_the_local_turn(plans):
     global_ = path.nearest(point[0])
     assert float(global_.distance) < float(local.distance)
     assert float(global_.parameter) > u_ref[0] + math.pi
+
+
+def test_nearest_in_blocks_equals_one_query(monkeypatch):
+    """Path.nearest splits long queries into blocks (bounded memory on long runs): the
+    answers are those of one query, global and windowed (arc lengths to an ulp: numpy
+    sums the quadrature in another order for another block size)."""
+    import dataclasses
+    import ompr_contour_ctrl.core.trajectories.path as path_module
+    from ompr_contour_ctrl.core.trajectories import plan_trajectory
+    path = plan_trajectory('spiral').path
+    u = np.linspace(path.u_start, path.u_end, 5000)
+    points = path.point(u) + np.random.default_rng(3).normal(scale=1e-4, size=(5000, 3))
+    whole = path.nearest(points), path.nearest(points, near=u, window=0.01)
+    monkeypatch.setattr(path_module, '_NEAREST_BLOCK', 777)
+    blocked = path.nearest(points), path.nearest(points, near=u, window=0.01)
+    for one, other in zip(whole, blocked):
+        for field in dataclasses.fields(path_module.NearestPoint):
+            np.testing.assert_allclose(getattr(other, field.name), getattr(one, field.name),
+                                       rtol=0.0, atol=1e-12)
+    assert blocked[0].point.shape == (5000, 3)

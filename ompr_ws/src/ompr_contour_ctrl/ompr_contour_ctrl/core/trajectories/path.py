@@ -12,6 +12,7 @@
     of A9 (component in the surface tangent plane at the nearest point).
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -20,6 +21,7 @@ import numpy as np
 from ..frenet import frenet_frames
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(16)
+_NEAREST_BLOCK = 8192         # query points per block of Path.nearest
 
 
 @dataclass
@@ -198,6 +200,16 @@ class Path:
         points = np.atleast_2d(points)
         if points.shape[-1] != 3 or not np.all(np.isfinite(points)):
             raise ValueError('query points must be finite (M, 3)')
+        if points.shape[0] > _NEAREST_BLOCK:
+            # Each point's answer is its own: blocks bound the candidate lists (a global
+            # query of a 10-minute run held GBs of them at once).
+            near = None if near is None else np.broadcast_to(
+                np.asarray(near, dtype=float), (points.shape[0],))
+            parts = [self.nearest(points[i:i + _NEAREST_BLOCK],
+                                  None if near is None else near[i:i + _NEAREST_BLOCK], window)
+                     for i in range(0, points.shape[0], _NEAREST_BLOCK)]
+            return NearestPoint(*(np.concatenate([getattr(r, f.name) for r in parts])
+                                  for f in dataclasses.fields(NearestPoint)))
         u_tab, s_tab, p_tab, tree, spacing = self._dense_table()
         count = u_tab.size
         if near is None:
