@@ -16,8 +16,9 @@ from sensor_msgs.msg import JointState
 from ompr_kinematics.core.frames import quaternion_from_matrix
 from ompr_kinematics.core.robot_model import AXIS_NAMES
 from ompr_kinematics.wire import (STAMP_FIELDS, CdrError, JointStateReader, MessageImage,
-                                  read_joint_state, read_servo_command)
-from ompr_msgs.msg import ServoCommand
+                                  read_contour_error_world, read_joint_state, read_pose_position,
+                                  read_servo_command, read_twist_linear)
+from ompr_msgs.msg import ContourError, ServoCommand
 from ompr_sim_plant.conversions import StateImages, read_servo_command_bytes
 from ompr_sim_plant.core.plant import PlantState
 
@@ -194,3 +195,37 @@ def test_quaternion_from_matrix_every_branch(seed):
         assert q[3] >= 0.0 and abs(np.linalg.norm(q) - 1.0) < 1e-15
         assert np.allclose(Rotation.from_quat(q).as_matrix(), rotation.as_matrix(),
                            atol=1e-12)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'w', 'world', 'tool_frame'])
+def test_stream_readers_of_the_bag_reader_match_rclpy(frame_id):
+    """read_pose_position / read_twist_linear / read_contour_error_world (bag_reader's fast
+    path) give the fields rclpy serialized, at every frame_id alignment, and refuse a
+    truncated message."""
+    pose = PoseStamped()
+    pose.header.frame_id = frame_id
+    pose.header.stamp.sec, pose.header.stamp.nanosec = 12, 345
+    pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = 0.1, -0.2, 0.3
+    pose.pose.orientation.w = 1.0
+    assert read_pose_position(serialize_message(pose)) == (12, 345, 0.1, -0.2, 0.3)
+    twist = TwistStamped()
+    twist.header.frame_id = frame_id
+    twist.header.stamp.sec = 7
+    twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z = 1.5, 2.5, -3.5
+    twist.twist.angular.z = 9.0
+    assert read_twist_linear(serialize_message(twist)) == (7, 0, 1.5, 2.5, -3.5)
+    error = ContourError()
+    error.header.frame_id = frame_id
+    error.header.stamp.nanosec = 1000
+    error.step_index = 42
+    error.estimator = 'osculating_circle'[:len(frame_id) + 3]
+    error.error_frenet = [1.0, 2.0, 3.0]
+    error.error_world = [4e-6, -5e-6, 6e-6]
+    error.magnitude = 7e-6
+    assert read_contour_error_world(serialize_message(error)) == (
+        0, 1000, 42, 4e-6, -5e-6, 6e-6, 7e-6)
+    for reader, msg in ((read_pose_position, pose), (read_twist_linear, twist),
+                        (read_contour_error_world, error)):
+        data = serialize_message(msg)
+        with pytest.raises(CdrError):
+            reader(data[:len(data) // 2])

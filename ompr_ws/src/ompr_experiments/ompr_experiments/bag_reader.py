@@ -15,7 +15,6 @@ while waiting) and repeated commands are kept once, at their first occurrence.
 import array
 import glob
 import os
-import struct
 
 import numpy as np
 from mcap.reader import NonSeekingReader, make_reader
@@ -28,8 +27,8 @@ import yaml
 
 from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES
-from ompr_kinematics.wire import (CdrError, JointStateReader, _align, _check_encapsulation,
-                                  _read_header, _read_string, read_servo_command)
+from ompr_kinematics.wire import (CdrError, JointStateReader, read_contour_error_world,
+                                  read_pose_position, read_servo_command, read_twist_linear)
 
 from .core.run_data import RunData
 
@@ -46,9 +45,6 @@ TYPES = {
 RUN_TOPICS = tuple(TYPES)          # what read_run reads (callers may add to TYPES)
 _LATCHED = ('/ompr/task_reference', '/ompr/joint_reference', '/ompr/run_description')
 _NS = 1_000_000_000
-_D3 = struct.Struct('<3d')
-_D7 = struct.Struct('<7d')
-_U64 = struct.Struct('<Q')
 
 
 class BagReadError(RuntimeError):
@@ -138,44 +134,6 @@ def run_description(messages):
     except yaml.YAMLError:
         run['parameters'] = {}
     return run
-
-
-# ------------------------------------------------------- CDR readers of the stream topics
-def _pose_cdr(data):
-    """geometry_msgs/PoseStamped CDR -> (sec, nanosec, x, y, z) of the position (m)."""
-    _check_encapsulation(data)
-    header, offset = _read_header(data)
-    offset = _align(offset, 8)
-    if offset + 56 > len(data):
-        raise CdrError('truncated PoseStamped')
-    return (header.stamp.sec, header.stamp.nanosec) + _D3.unpack_from(data, offset)
-
-
-def _twist_cdr(data):
-    """geometry_msgs/TwistStamped CDR -> (sec, nanosec, vx, vy, vz) of the linear part."""
-    _check_encapsulation(data)
-    header, offset = _read_header(data)
-    offset = _align(offset, 8)
-    if offset + 48 > len(data):
-        raise CdrError('truncated TwistStamped')
-    return (header.stamp.sec, header.stamp.nanosec) + _D3.unpack_from(data, offset)
-
-
-def _contour_error_cdr(data):
-    """ompr_msgs/ContourError CDR -> (sec, nanosec, step_index, error_world x y z (m),
-    magnitude (m))."""
-    _check_encapsulation(data)
-    header, offset = _read_header(data)
-    offset = _align(offset, 8)
-    if offset + 8 > len(data):
-        raise CdrError('truncated ContourError')
-    step = _U64.unpack_from(data, offset)[0]
-    _, offset = _read_string(data, offset + 8)            # estimator
-    offset = _align(offset, 8)
-    if offset + 17 * 8 > len(data):                         # the 17 doubles that follow
-        raise CdrError('truncated ContourError')
-    values = _D7.unpack_from(data, offset)                  # error_frenet, error_world, |eps|
-    return (header.stamp.sec, header.stamp.nanosec, step) + values[3:]
 
 
 def _pose_msg(m):
@@ -302,14 +260,14 @@ class _RunColumns:
             _append(column, value)
 
     def add_pose(self, log_time, data):
-        sec, nsec, x, y, z = self._parse(_pose_cdr, data, '/ompr/tool_pose', _pose_msg)
+        sec, nsec, x, y, z = self._parse(read_pose_position, data, '/ompr/tool_pose', _pose_msg)
         self.pose_log.append(log_time)
         self.pose_sec.append(sec)
         self.pose_nsec.append(nsec)
         self.pose_xyz.extend((x, y, z))
 
     def add_twist(self, log_time, data):
-        sec, nsec, x, y, z = self._parse(_twist_cdr, data, '/ompr/tool_twist', _twist_msg)
+        sec, nsec, x, y, z = self._parse(read_twist_linear, data, '/ompr/tool_twist', _twist_msg)
         self.twist_log.append(log_time)
         self.twist_sec.append(sec)
         self.twist_nsec.append(nsec)
@@ -327,7 +285,7 @@ class _RunColumns:
 
     def add_error(self, log_time, data):
         sec, nsec, step, x, y, z, magnitude = self._parse(
-            _contour_error_cdr, data, '/ompr/contour_error', _contour_error_msg)
+            read_contour_error_world, data, '/ompr/contour_error', _contour_error_msg)
         self.error_log.append(log_time)
         self.error_sec.append(sec)
         self.error_nsec.append(nsec)

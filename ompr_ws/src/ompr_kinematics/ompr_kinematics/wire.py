@@ -31,7 +31,8 @@ import struct
 import numpy as np
 
 __all__ = ['CdrError', 'STAMP_FIELDS', 'MessageImage', 'Stamp', 'Header', 'JointStateView',
-           'ServoCommandView', 'JointStateReader', 'read_joint_state', 'read_servo_command']
+           'ServoCommandView', 'JointStateReader', 'read_joint_state', 'read_servo_command',
+           'read_pose_position', 'read_twist_linear', 'read_contour_error_world']
 
 _CDR_LE = b'\x00\x01'          # encapsulation kind CDR, little endian (options follow)
 _ORIGIN = 4                    # CDR alignment origin: after the encapsulation header
@@ -260,3 +261,45 @@ def read_servo_command(data):
     view.velocity_feedforward, offset = _read_doubles(data, offset, 5)
     view.torque_feedforward, offset = _read_doubles(data, offset, 5)
     return view
+
+
+# --------------------------------------------- readers of the plant's and controller's streams
+_D3 = struct.Struct('<3d')
+_D7 = struct.Struct('<7d')
+
+
+def read_pose_position(data):
+    """geometry_msgs/PoseStamped CDR -> (sec, nanosec, x, y, z) of the position (m)."""
+    _check_encapsulation(data)
+    header, offset = _read_header(data)
+    offset = _align(offset, 8)
+    if offset + 56 > len(data):
+        raise CdrError('truncated PoseStamped')
+    return (header.stamp.sec, header.stamp.nanosec) + _D3.unpack_from(data, offset)
+
+
+def read_twist_linear(data):
+    """geometry_msgs/TwistStamped CDR -> (sec, nanosec, vx, vy, vz) of the linear part."""
+    _check_encapsulation(data)
+    header, offset = _read_header(data)
+    offset = _align(offset, 8)
+    if offset + 48 > len(data):
+        raise CdrError('truncated TwistStamped')
+    return (header.stamp.sec, header.stamp.nanosec) + _D3.unpack_from(data, offset)
+
+
+def read_contour_error_world(data):
+    """ompr_msgs/ContourError CDR -> (sec, nanosec, step_index, error_world x y z (m),
+    magnitude (m))."""
+    _check_encapsulation(data)
+    header, offset = _read_header(data)
+    offset = _align(offset, 8)
+    if offset + 8 > len(data):
+        raise CdrError('truncated ContourError')
+    step = _U64.unpack_from(data, offset)[0]
+    _, offset = _read_string(data, offset + 8)            # estimator
+    offset = _align(offset, 8)
+    if offset + 17 * 8 > len(data):                         # the 17 doubles that follow
+        raise CdrError('truncated ContourError')
+    values = _D7.unpack_from(data, offset)                  # error_frenet, error_world, |eps|
+    return (header.stamp.sec, header.stamp.nanosec, step) + values[3:]
