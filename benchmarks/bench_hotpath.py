@@ -9,16 +9,27 @@ figure it replaces where there is one ("reference", "speedup"):
   kernel_tool_state_us      true tool pose + velocity (OmprRobot.forward + tool_velocity)
   controller_step_us        ContourController.step, ff_ccc, in the closed loop
   plant_step_us             ServoPlant.step (5 inner steps, dynamics, tool pose), closed loop
-  closed_loop_step_us       one control period of the loop below (both steps + the command)
-  batch_rtf                 simulated s per wall s of that loop over the paper's whole arc
-                            (20 s, ff_ccc, 1 kHz, the default plant); goal >= 20
+  closed_loop_step_us       one control period of the bare loop below (both steps + the
+                            command)
+  loop_rtf                  simulated s per wall s of that bare loop over the paper's arc
+  batch_rtf                 simulated s per wall s of the batch mode itself
+                            (ompr_experiments.core.batch.simulate, full=True: what a batch
+                            run records) over the paper's whole arc (20 s + 0.5 s settle,
+                            ff_ccc, 1 kHz, the default plant), its loop's own wall time
+                            (run['wall_time_s']); best and median of --repeat runs; goal >= 20
+  batch_step_us             that loop's wall time per control period (best run)
   fast_vs_reference_tool_m  max |tool position fast - numpy| over the reference run
-  deterministic             two fast runs give bitwise identical tool trajectories
+  deterministic             two fast runs give bitwise identical tool trajectories (bare
+                            loop and batch mode; batch_equals_loop: the batch mode's equals
+                            the bare loop's over the loop's steps)
   warm_up_s                 constructing the fast plant + controller (numba cache loaded)
   jit_compile_s             (--cold) the same with an empty numba cache, in a subprocess
-The loop is the batch mode's: controller.step -> PlantCommand -> plant.step (new state).
+The bare loop is the cores' public per-step API: controller.step -> PlantCommand ->
+plant.step (new state each step); the batch mode steps the same cores with less Python per
+period (ContourController.step_into, ServoPlant.step(out=state), one row copy each way).
 Times are the best of --repeat runs (the machine is shared: the best run is the one least
-disturbed); the numpy reference loop runs --reference-steps steps (it is ~15x slower).
+disturbed); the numpy reference loop runs --reference-steps steps (it is ~15x slower); it
+is also the "reference" of loop_rtf and batch_rtf.
 Usage: benchmarks/bench_hotpath.py [--repeat 3] [--reference-steps 2000] [--cold]
 """
 
@@ -110,6 +121,18 @@ def _loop(controller, plant, q0, steps, timed=False, record=None):
     return clock() - start, t_ctrl, t_plant
 
 
+def _batch(repeat):
+    """simulate('arc', 'ff_ccc', full=True) `repeat` times: (loop wall times s, sim s, steps,
+    tool trajectory of the last run)."""
+    from ompr_experiments.core.batch import simulate
+    simulate('arc', 'ff_ccc', path_parameters={'duration': 0.5})       # first-run costs
+    walls = []
+    for _ in range(repeat):
+        data, extras = simulate('arc', 'ff_ccc', full=True)
+        walls.append(extras['wall_time_s'])
+    return walls, data.run['sim_time_s'], data.position.shape[0] - 1, data.tool_position
+
+
 def _kernels(model, repeat):
     from ompr_kinematics.core.fast import FastKinematics
     from ompr_kinematics.core.robot import OmprRobot
@@ -186,17 +209,28 @@ def main(argv=None):
     _emit('plant_step_us', round(plant_us, 2), 'us', round(ref_plant, 2))
     _emit('closed_loop_step_us', round(wall / steps * 1e6, 2), 'us',
           round(ref_wall / nref * 1e6, 2))
-    _emit('batch_rtf', round(steps * 1e-3 / wall, 2), 'sim_s/wall_s',
-          round(nref * 1e-3 / ref_wall, 2), goal=20, steps=steps, path='arc',
-          strategy='ff_ccc', control_rate_hz=1000, runs=args.repeat,
+    ref_rtf = round(nref * 1e-3 / ref_wall, 2)
+    _emit('loop_rtf', round(steps * 1e-3 / wall, 2), 'sim_s/wall_s', ref_rtf, steps=steps,
+          path='arc', strategy='ff_ccc', control_rate_hz=1000, runs=args.repeat,
           median_rtf=round(steps * 1e-3 / float(np.median(walls)), 2))
+    batch_walls, sim_s, batch_steps, batch_tool = _batch(args.repeat)
+    _emit('batch_rtf', round(sim_s / min(batch_walls), 2), 'sim_s/wall_s', ref_rtf, goal=20,
+          steps=batch_steps, path='arc', strategy='ff_ccc', control_rate_hz=1000,
+          runs=args.repeat, median_rtf=round(sim_s / float(np.median(batch_walls)), 2),
+          mode='ompr_experiments.core.batch.simulate(full=True)')
+    _emit('batch_step_us', round(min(batch_walls) / batch_steps * 1e6, 2), 'us',
+          steps=batch_steps)
     tool_a = np.empty((steps, 3))
     tool_b = np.empty((steps, 3))
     _loop(controller, plant, q0, steps, record=tool_a)
     _loop(controller, plant, q0, steps, record=tool_b)
     _emit('fast_vs_reference_tool_m', float(np.abs(tool_a[:nref] - ref_tool).max()), 'm',
           steps=nref)
-    _emit('deterministic', bool(np.array_equal(tool_a, tool_b)), '', steps=steps)
+    _, _, _, batch_again = _batch(1)
+    _emit('deterministic', bool(np.array_equal(tool_a, tool_b)
+                                and np.array_equal(batch_tool, batch_again)), '', steps=steps,
+          batch_steps=batch_steps,
+          batch_equals_loop=bool(np.array_equal(batch_tool[1:steps + 1], tool_a)))
     _emit('warm_up_s', round(construction, 3), 's')
     if args.cold:
         _emit('jit_compile_s', round(_cold_compile(), 2), 's')

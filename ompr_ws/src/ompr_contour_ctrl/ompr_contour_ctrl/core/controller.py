@@ -79,6 +79,12 @@ _CI_QSEG, _CI_LSEG, _CI_OSCULATING, _CI_HEADS, _CI_CC = range(5)
 # output buffer: q_ref, compensation, v_ff, torque_ff (5 each), eps, eps_world,
 # deviation, E_q, eps_r (3 each)
 _OUT_SIZE = 35
+# that buffer by ControlOutput field: (name, start, stop) (ContourController.step_into)
+OUTPUT_IMAGE = (('position_reference', 0, 5), ('compensation', 5, 10),
+                ('velocity_feedforward', 10, 15), ('torque_feedforward', 15, 20),
+                ('error_frenet', 20, 23), ('error_world', 23, 26),
+                ('tracking_error_world', 26, 29), ('leg_tracking_error', 29, 32),
+                ('compensation_world', 32, 35))
 
 
 @kernel
@@ -396,6 +402,30 @@ class ContourController:
             if q.shape == (5,):
                 return self._step_fast(k, q)
         return self.step_reference(k, q_measured, qdot_measured)
+
+    def step_into(self, k, q_measured, out):
+        """step() on the compiled kernel without a ControlOutput (the batch loop): its
+        vectors go into `out` (float64, C order, OUTPUT_IMAGE layout: 35 values), the
+        curvature radius (m) is returned. Needs `fast` and no learning (else TypeError);
+        q_measured: the measured positions, float64 C array whose first 5 values are used
+        (m / rad)."""
+        if not self.fast or self.learning is not None:
+            raise TypeError('step_into needs the compiled step and no learning')
+        if out.shape[0] < _OUT_SIZE or q_measured.shape[0] < 5:
+            raise ValueError('step_into needs 35 output and 5 position values, got %d, %d'
+                             % (out.shape[0], q_measured.shape[0]))
+        cc = self.cross_coupling
+        if cc is not None:
+            first = cc.previous_error is None
+            if first:
+                cc.previous_error = np.zeros(3)
+            return _step_kernel(k * self.period, q_measured, self._coefficients, self._values,
+                                self._cf, self._ci, cc.integral, cc.derivative,
+                                cc.previous_error, cc.output, first, out)
+        integral, derivative, previous, output = self._scratch3
+        return _step_kernel(k * self.period, q_measured, self._coefficients, self._values,
+                            self._cf, self._ci, integral, derivative, previous, output, False,
+                            out)
 
     def _step_fast(self, k, q):
         cc = self.cross_coupling

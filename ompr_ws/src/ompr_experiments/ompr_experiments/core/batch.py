@@ -22,14 +22,27 @@ import time as _time
 
 import numpy as np
 
-from ompr_contour_ctrl.core.controller import ContourController
+from ompr_contour_ctrl.core.controller import OUTPUT_IMAGE, ContourController
 from ompr_contour_ctrl.core.controller_config import load_controller_config
 from ompr_contour_ctrl.core.trajectories import plan_trajectory
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
-from ompr_sim_plant.core.plant import PlantCommand, PlantOptions, ServoPlant
+from ompr_sim_plant.core.plant import (STATE_IMAGE, PlantCommand, PlantOptions, ServoPlant,
+                                       state_image)
 
 from .run_data import RunData
+
+
+# Where the loop's flat rows keep each recorded quantity (see simulate).
+_STATE_START = {name: a for name, a, _ in STATE_IMAGE}
+_STATE_STOP = {name: b for name, _, b in STATE_IMAGE}
+_OUTPUT_START = {name: a for name, a, _ in OUTPUT_IMAGE}
+_OUTPUT_STOP = {name: b for name, _, b in OUTPUT_IMAGE}
+_OUTPUT_SIZE = OUTPUT_IMAGE[-1][2]
+_COMMAND_FIELDS = ('position_reference', 'compensation', 'velocity_feedforward',
+                   'torque_feedforward')
+_RECORDED = ('position', 'velocity', 'effort', 'tool_position', 'tool_velocity')
+_RECORDED_FULL = _RECORDED + ('tool_rotation', 'tool_angular_velocity')
 
 
 def run_steps(reference_duration, settle_time, period):
@@ -130,54 +143,64 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
     steps = run_steps(float(joints.time[-1] - joints.time[0]), settle_time, period)
 
     k_all = np.arange(steps + 1)
-    position = np.empty((steps + 1, 5))
-    velocity = np.empty((steps + 1, 5))
-    effort = np.empty((steps + 1, 5))
-    tool_position = np.empty((steps + 1, 3))
-    tool_velocity = np.empty((steps + 1, 3))
-    commands = np.empty((4, steps, 5))
-    error_world = np.empty((steps, 3))
-    if full:
-        tool_rotation = np.empty((steps + 1, 3, 3))
-        tool_angular_velocity = np.empty((steps + 1, 3))
-        errors = np.empty((4, steps, 3))
-        rho = np.empty(steps)
+    # One row copy per step each way: the state's flat array (plant STATE_IMAGE, the
+    # recorded fields first) and the controller's output image (OUTPUT_IMAGE), split into
+    # the recorded arrays after the loop.
+    image = state_image(state)
+    if image is None:
+        state = state.copy()
+        image = state_image(state)
+    recorded = max(_STATE_STOP[name] for name in (_RECORDED_FULL if full else _RECORDED))
+    head = image[:recorded]
+    states = np.empty((steps + 1, recorded))
+    outputs = np.empty((steps, _OUTPUT_SIZE))
+    rho = np.empty(steps)
+    packed = getattr(controller, 'fast', False) and controller.learning is None
     command = PlantCommand(position_reference=None)
+    if packed:              # the command's vectors: views of the controller's output image
+        output = np.empty(_OUTPUT_SIZE)
+        for name in _COMMAND_FIELDS:
+            setattr(command, name, output[_OUTPUT_START[name]:_OUTPUT_STOP[name]])
     started = _time.monotonic()
     next_report = 0.1
     for k in range(steps + 1):
-        position[k] = state.position
-        velocity[k] = state.velocity
-        effort[k] = state.effort
-        tool_position[k] = state.tool_position
-        tool_velocity[k] = state.tool_velocity
-        if full:
-            tool_rotation[k] = state.tool_rotation
-            tool_angular_velocity[k] = state.tool_angular_velocity
+        states[k] = head
         if k == steps:
             break
-        out = controller.step(k, state.position, state.velocity)
-        commands[0, k] = out.position_reference
-        commands[1, k] = out.compensation
-        commands[2, k] = out.velocity_feedforward
-        commands[3, k] = out.torque_feedforward
-        error_world[k] = out.error_world
-        if full:
-            errors[0, k] = out.error_frenet
-            errors[1, k] = out.tracking_error_world
-            errors[2, k] = out.leg_tracking_error
-            errors[3, k] = out.compensation_world
+        if packed:
+            rho[k] = controller.step_into(k, image, output)
+            outputs[k] = output
+        else:
+            out = controller.step(k, state.position, state.velocity)
+            row = outputs[k]
+            for name, a, b in OUTPUT_IMAGE:
+                row[a:b] = getattr(out, name)
             rho[k] = out.curvature_radius
-        command.position_reference = out.position_reference
-        command.compensation = out.compensation
-        command.velocity_feedforward = out.velocity_feedforward
-        command.torque_feedforward = out.torque_feedforward
+            command.position_reference = out.position_reference
+            command.compensation = out.compensation
+            command.velocity_feedforward = out.velocity_feedforward
+            command.torque_feedforward = out.torque_feedforward
         command.step_index = k
         plant.step(command, out=state)          # in place: no state allocated per step
         if progress is not None and k >= next_report * steps:
             progress(k / steps)
             next_report += 0.1
     wall = _time.monotonic() - started
+
+    def state_column(name):
+        return states[:, _STATE_START[name]:_STATE_STOP[name]].copy()
+
+    def output_column(name):
+        return outputs[:, _OUTPUT_START[name]:_OUTPUT_STOP[name]].copy()
+    position, velocity, effort, tool_position, tool_velocity = (state_column(name)
+                                                                for name in _RECORDED)
+    commands = [output_column(name) for name in _COMMAND_FIELDS]
+    error_world = output_column('error_world')
+    if full:
+        tool_rotation = state_column('tool_rotation').reshape(steps + 1, 3, 3)
+        tool_angular_velocity = state_column('tool_angular_velocity')
+        errors = [output_column(name) for name in ('error_frenet', 'tracking_error_world',
+                                                   'leg_tracking_error', 'compensation_world')]
     t = k_all * period
     run = {'path': path, 'strategy': strategy, 'mode': 'batch', 'seed': int(seed),
            'control_rate': float(control_rate), 'robot_file': model.source,

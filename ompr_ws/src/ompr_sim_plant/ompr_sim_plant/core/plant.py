@@ -31,8 +31,11 @@ period on a harsh move. M_q, C_q, G_q are evaluated once per control period at i
 Two implementations of the step, same formulas: the numpy one below (the reference, ~400 us
 per 1 ms period with the kinematics/dynamics calls and the tool pose; benchmarks/
 bench_plant.py) and a compiled one (`fast`, the default when numba is installed: the
-kernels of ompr_kinematics.core.fast, ServoBank.run_period and three below, ~25 us per
-period; benchmarks/bench_hotpath.py). They agree to rounding (tests/unit/
+kernels of ompr_kinematics.core.fast, ServoBank.run_period and three below; benchmarks/
+bench_hotpath.py). With the dynamics once per period and no disturbance drawn per period
+(the paper's runs) the compiled period is one kernel call (_period_k, ~15 us; the separate
+calls cost ~8 us more in dispatch and Python), bitwise equal to the separate kernels
+(tests/unit/test_fast_paths_fused.py). The paths agree to rounding (tests/unit/
 test_fast_paths_plant.py); each is deterministic. ServoPlant(..., fast=False) selects the numpy
 path; a custom `kinematics` object always runs on it.
 """
@@ -43,12 +46,18 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ompr_kinematics.core import fast as _fastkin
+from ompr_kinematics.core.fast import dynamics_kernel, forward_tool_kernel
 from ompr_kinematics.core.jit import HAVE_JIT, kernel
+from ompr_kinematics.core.parallel import ForwardKinematicsError
 
-from .servo_branch import ServoBank, _Arena, inv3, servo_constants
+from . import servo_branch as _servo_branch
+from .servo_branch import (N_STATES, S_I, S_Q, S_V, U_IFF, U_R, U_VFF, ServoBank, _Arena,
+                           _bank_period, _I_SAT, _W_BUF, _W_P0, _W_PCC, _W_Q, _W_XA, inv3,
+                           servo_constants)
 
 __all__ = ['PlantOptions', 'PlantCommand', 'PlantState', 'ServoPlant', 'N_AXES', 'N_LEGS',
-           'MODE_RUN', 'MODE_HOLD', 'CommandError']
+           'MODE_RUN', 'MODE_HOLD', 'CommandError', 'STATE_IMAGE', 'state_image']
 
 N_AXES = 5
 N_LEGS = 3
@@ -175,7 +184,8 @@ class PlantState:
     saturated: np.ndarray = field(default_factory=lambda: np.zeros(N_AXES, dtype=bool))
 
     def copy(self):
-        out = PlantState()
+        """A copy (new arrays, the float ones views of one flat array: state_image)."""
+        out = _new_state()
         out.fill_from(self)
         return out
 
@@ -190,19 +200,39 @@ class PlantState:
 
 
 # A fresh PlantState for every step without the dataclass's 15 default factories: one
-# buffer (the defaults) copied, the float fields as views into it.
-_STATE_FIELDS = (('position', 5), ('velocity', 5), ('true_position', 5), ('true_velocity', 5),
-                 ('effort', 5), ('current', 5), ('platform_position', 3),
-                 ('platform_velocity', 3), ('tool_position', 3), ('tool_axis', 3),
-                 ('tool_rotation', 9), ('tool_velocity', 3), ('tool_angular_velocity', 3))
+# buffer (the defaults) copied, the float fields as views into it. The fields a run records
+# come first (STATE_IMAGE: what ompr_experiments.core.batch copies per step in one go).
+_STATE_FIELDS = (('position', 5), ('velocity', 5), ('effort', 5), ('tool_position', 3),
+                 ('tool_velocity', 3), ('tool_rotation', 9), ('tool_angular_velocity', 3),
+                 ('true_position', 5), ('true_velocity', 5), ('current', 5),
+                 ('platform_position', 3), ('platform_velocity', 3), ('tool_axis', 3))
 _STATE_SLICES = []
 _offset = 0
 for _name, _size in _STATE_FIELDS:
     _STATE_SLICES.append((_name, slice(_offset, _offset + _size)))
     _offset += _size
 _STATE_TEMPLATE = np.zeros(_offset)
-_STATE_TEMPLATE[_STATE_SLICES[8][1].start:] = np.nan       # the tool fields start as NaN
-del _offset, _name, _size
+for _name, _slice in _STATE_SLICES:
+    if _name.startswith('tool_'):
+        _STATE_TEMPLATE[_slice] = np.nan          # the tool fields start as NaN
+# (field, start, stop) in the flat array of a state made by copy() or step(): state_image
+STATE_IMAGE = tuple((_name, _slice.start, _slice.stop) for _name, _slice in _STATE_SLICES)
+del _offset, _name, _size, _slice
+
+
+def state_image(state):
+    """The flat float64 array (layout STATE_IMAGE) whose views are the float fields of
+    `state` (a state from PlantState.copy(), ServoPlant.reset() or step()), else None (e.g.
+    a PlantState() of the dataclass, or a field bound to another array)."""
+    buf = state.position.base
+    if buf is None or buf.shape != _STATE_TEMPLATE.shape or buf.dtype != np.float64:
+        return None
+    start = buf.__array_interface__['data'][0]
+    for name, sl in _STATE_SLICES:
+        a = getattr(state, name)
+        if a.base is not buf or a.__array_interface__['data'][0] != start + 8 * sl.start:
+            return None
+    return buf
 
 
 def _new_state():
@@ -268,11 +298,14 @@ _PLANT_ARENA = (('r2', (3,)), ('r2dot', (3,)), ('J', (3, 3)), ('Jinv', (3, 3)),
                 ('dist', (N_AXES,)), ('fc', (N_AXES,)), ('vdot', (N_AXES,)), ('Rd', (3,)),
                 ('Dd', (3,)), ('b', (N_AXES,)), ('kf', (N_AXES,)), ('coulomb', (N_AXES,)),
                 ('fv', (N_AXES,)), ('refl_damping', (N_AXES,)), ('refl_inertia', (N_AXES,)),
-                ('axis_mass', (N_AXES,)))
+                ('axis_mass', (N_AXES,)), ('cmd', (4, N_AXES)), ('kpar', (_fastkin.PAR_SIZE,)),
+                ('kg', (_fastkin.GEOMETRY_SIZE,)), ('kw', (_fastkin.WORK_SIZE,)),
+                ('wdot', (3,)))
 _PLANT_NAMES = tuple(name for name, _ in _PLANT_ARENA)
 (_A_R2, _A_R2DOT, _A_J, _A_JINV, _A_MRAW, _A_CRAW, _A_GRAW, _A_MQ, _A_CQ, _A_GQ, _A_MTOT,
  _A_MINV, _A_DM, _A_A, _A_IA, _A_HCONST, _A_DIST, _A_FC, _A_VDOT, _A_RD, _A_DD, _A_B, _A_KF,
- _A_COULOMB, _A_FV, _A_REFL_DAMPING, _A_REFL_INERTIA, _A_AXIS_MASS) = range(len(_PLANT_NAMES))
+ _A_COULOMB, _A_FV, _A_REFL_DAMPING, _A_REFL_INERTIA, _A_AXIS_MASS, _A_CMD, _A_KPAR, _A_KG,
+ _A_KW, _A_WDOT) = range(len(_PLANT_NAMES))
 
 
 @kernel
@@ -447,6 +480,101 @@ def _output_k(pw, ph, xq, xv, xi, sat, sat_before, position, velocity, true_posi
         platform_velocity[i] = Jinv[i, 0] * v0 + Jinv[i, 1] * v1 + Jinv[i, 2] * v2
 
 
+# ------------------------------------------------------------------ the fused period
+# Return codes of _period_k: what stopped it, in the order of the period's work.
+_P_OK = 0
+_P_FORWARD = 1       # forward kinematics did not converge (after the bank period)
+_P_JACOBIAN = 2      # J singular at the new r2 (after the bank period)
+_P_COMMAND = 3       # a command value is not finite (nothing changed)
+_P_LOAD_MAP = 4      # M_q + R singular (before the bank period)
+_P_FOLD = 5          # I - P G1 singular in the bank's fold (nothing stepped)
+
+
+def _source_stamp(*modules):
+    """SHA-256 of the modules' source files (the kernels the fused period calls)."""
+    import hashlib
+    digest = hashlib.sha256()
+    for module in modules:
+        with open(module.__file__, 'rb') as f:
+            digest.update(f.read())
+    return digest.hexdigest()
+
+
+def _make_period_kernel(stamp):
+    """The fused period kernel. It calls kernels of other modules (servo_branch._bank_period,
+    fast.dynamics_kernel, fast.forward_tool_kernel), which the rule of jit.py avoids because
+    numba's cache only checks the time stamp of the caller's source file. Here the closure
+    cell `stamp` (the hash of those modules' sources) is part of numba's cache key (it
+    hashes a kernel's closure values), so an edit there compiles the fused kernel again."""
+
+    @kernel
+    def _period_k(pw, ph, kc, hc, kw, hw, ki, hi, position, compensation, v_ff, torque_ff,
+                  sat_before, hold, full, steps, scale, dt, with_tool, any_mode,
+                  s_position, s_velocity, s_true_position, s_true_velocity, s_effort,
+                  s_current, s_saturated, s_platform_position, s_platform_velocity,
+                  s_tool_position, s_tool_axis, s_tool_rotation, s_tool_velocity,
+                  s_tool_angular_velocity):
+        """ServoPlant._step_fast for dynamics_update 'period' in one call: _command_k, the
+        dynamics (full) or the reuse of the last ones, _load_map_k, _bank_period,
+        forward_tool_kernel and _output_k on the same arrays in the same order. Returns
+        (status _P_*, any_mode, iterations, residual)."""
+        if len(stamp) == 0:                  # never: uses the cell (the cache key)
+            return _P_COMMAND, any_mode, 0, 0.0
+        n = N_AXES
+        ns = N_STATES * n
+        o = hw[_W_XA, 0]
+        xa = kw[o:o + hw[_W_XA, 1]]
+        o = hw[_W_BUF, 0] + ns
+        u = kw[o:o + hw[_W_BUF, 1] - ns]
+        o = hi[_I_SAT, 0]
+        sat = ki[o:o + n]
+        q = xa[S_Q * n:(S_Q + 1) * n]
+        v = xa[S_V * n:(S_V + 1) * n]
+        cur = xa[S_I * n:(S_I + 1) * n]
+        if position.shape[0] != n or compensation.shape[0] != n or v_ff.shape[0] != n or \
+                torque_ff.shape[0] != n:
+            return _P_COMMAND, any_mode, 0, 0.0
+        if not _command_k(position, compensation, v_ff, torque_ff, _a2(pw, ph, _A_CMD), hold,
+                          _a1(pw, ph, _A_KF), q, u[U_R * n:(U_R + 1) * n],
+                          u[U_VFF * n:(U_VFF + 1) * n], u[U_IFF * n:(U_IFF + 1) * n], sat,
+                          sat_before):
+            return _P_COMMAND, any_mode, 0, 0.0
+        par = _a1(pw, ph, _A_KPAR)
+        r2 = _a1(pw, ph, _A_R2)
+        r2dot = _a1(pw, ph, _A_R2DOT)
+        Jinv = _a2(pw, ph, _A_JINV)
+        if full:
+            dynamics_kernel(par, r2, v, Jinv, r2dot, _a2(pw, ph, _A_MRAW),
+                            _a2(pw, ph, _A_CRAW), _a1(pw, ph, _A_GRAW), _a1(pw, ph, _A_KW))
+        o = hw[_W_PCC, 0]
+        Pcc = kw[o:o + hw[_W_PCC, 1] * hw[_W_PCC, 2]].reshape((hw[_W_PCC, 1], hw[_W_PCC, 2]))
+        o = hw[_W_P0, 0]
+        p0 = kw[o:o + n]
+        o = hw[_W_Q, 0]
+        Q = kw[o:o + n * n].reshape((n, n))
+        if not _load_map_k(pw, ph, scale, full, v, Pcc, p0, Q):
+            return _P_LOAD_MAP, any_mode, 0, 0.0
+        ok, any_mode = _bank_period(kc, hc, kw, hw, ki, hi, n, 1 if hold else 0,
+                                    1 if full else 2, steps, any_mode)
+        if not ok:
+            return _P_FOLD, any_mode, 0, 0.0
+        status, iterations, residual = forward_tool_kernel(
+            par, q, v, r2, r2dot, dt, 1e-12, 30, 1e-7, with_tool, _a2(pw, ph, _A_J), Jinv,
+            _a1(pw, ph, _A_KG), s_tool_position, s_tool_axis, s_tool_rotation,
+            s_tool_velocity, _a1(pw, ph, _A_WDOT), s_tool_angular_velocity)
+        if status != 0:
+            return _P_FORWARD if status == 1 else _P_JACOBIAN, any_mode, iterations, residual
+        _output_k(pw, ph, q, v, cur, sat, sat_before, s_position, s_velocity,
+                  s_true_position, s_true_velocity, s_effort, s_current, s_saturated,
+                  s_platform_position, s_platform_velocity)
+        return _P_OK, any_mode, iterations, residual
+
+    return _period_k
+
+
+_period_k = _make_period_kernel(_source_stamp(_fastkin, _servo_branch))
+
+
 class ServoPlant:
     """The five servo axes with the robot's dynamics as the legs' load. See the module doc.
 
@@ -494,7 +622,6 @@ class ServoPlant:
         self._Fext = np.zeros(N_AXES)
         self._noise = np.zeros(N_AXES)
         self._r2[...] = self.kin.home_r2
-        self._cmd = np.zeros((4, N_AXES))          # r, compensation, v_ff, torque_ff
         self._cmd_ok = np.zeros((4, N_AXES), dtype=bool)
         self._Minv[...] = _EYE3
         self._J[...] = _EYE3
@@ -515,17 +642,18 @@ class ServoPlant:
         # cache) and run once here, never inside the 1 ms loop
         self.fast = (HAVE_JIT if fast is None else bool(fast)) and \
             isinstance(self.kin, _Kinematics)
+        # the whole period in one kernel call (_period_k) where the options allow it: the
+        # dynamics once per period and no disturbance drawn per period (the paper's runs)
+        self._fused = self.fast and o.dynamics_update == 'period' and not self._dist_varies
+        self._measured = self._quantise or self._random_measure
+        self._interval = o.dynamics_interval
+        self._tool_pose = o.tool_pose
         self._fastkin = None
         if self.fast:
-            from ompr_kinematics.core import fast as fastkin
-            self._fastkin = fastkin.FastKinematics(robot_model)
-            self._dynamics_kernel = fastkin.dynamics_kernel
-            self._forward_kernel = fastkin.forward_tool_kernel
-            GEOMETRY_SIZE, WORK_SIZE = fastkin.GEOMETRY_SIZE, fastkin.WORK_SIZE
-            self._kpar = self._fastkin.params
-            self._kg = np.zeros(GEOMETRY_SIZE)
-            self._kw = np.zeros(WORK_SIZE)
-            self._wdot = np.zeros(3)
+            self._fastkin = _fastkin.FastKinematics(robot_model)
+            self._dynamics_kernel = dynamics_kernel
+            self._forward_kernel = forward_tool_kernel
+            self._kpar[:] = self._fastkin.params
             self._zero_rows = (np.zeros(N_AXES),) * 4
             self._warm_up()
 
@@ -533,11 +661,18 @@ class ServoPlant:
                          ('_Mq', 'Mq'), ('_Cq', 'Cq'), ('_Gq', 'Gq'), ('_Mtot', 'Mtot'),
                          ('_Minv', 'Minv'), ('_dM', 'dM'), ('_Acoup', 'A'), ('_IA', 'IA'),
                          ('_hconst', 'hconst'), ('_dist', 'dist'), ('_fc', 'fc'),
-                         ('_Mraw', 'Mraw'), ('_Craw', 'Craw'), ('_Graw', 'Graw'))
+                         ('_Mraw', 'Mraw'), ('_Craw', 'Craw'), ('_Graw', 'Graw'),
+                         ('_cmd', 'cmd'), ('_kpar', 'kpar'), ('_kg', 'kg'), ('_kw', 'kw'),
+                         ('_wdot', 'wdot'))
 
     def _bind_views(self):
         for attribute, name in self._ARENA_ATTRIBUTES:
             setattr(self, attribute, self._arena.views[name])
+        self._pw, self._ph = self._arena.data, self._arena.header
+        bank = self.__dict__.get('_bank')
+        self._bank_arenas = None if bank is None else (
+            bank._consts.data, bank._consts.header, bank._work.data, bank._work.header,
+            bank._ints.data, bank._ints.header)
 
     def __getstate__(self):
         """Pickle/deepcopy: the arena carries the values; the views are bound again."""
@@ -549,20 +684,33 @@ class ServoPlant:
     def __setstate__(self, state):
         self.__dict__.update(state)
         self._bind_views()
+        if self.__dict__.get('_fused') and getattr(_period_k, '_can_compile', False):
+            self._warm_up()         # a fresh process: close the fused kernel (_warm_up)
 
     def _warm_up(self):
-        """Run every kernel of the compiled step once on a scratch copy of the plant."""
+        """Run every kernel of the compiled step once on a scratch copy of the plant; then
+        close the fused kernel to other argument types (_step_fused converts those)."""
         import copy
-        scratch = copy.copy(self)
-        scratch.__setstate__(copy.deepcopy(self.__getstate__()))
+        scratch = type(self).__new__(type(self))
+        scratch.__dict__.update(copy.deepcopy(self.__getstate__()))
+        scratch._bind_views()
         scratch.state = PlantState()
         legs = self.robot.limits.leg_length.mean(axis=1)
         q0 = np.concatenate([legs, [0.5 * (lo + hi) for lo, hi in
                                     (self.robot.limits.head_psi, self.robot.limits.head_phi)]])
         scratch.reset(q0)
+        zero = np.zeros(N_AXES)
+        scratch.step(PlantCommand(q0.copy(), zero, zero, zero, mode=MODE_RUN))
+        if self._fused and HAVE_JIT:
+            # compiled (or loaded from the cache) for the arrays of the loop: another
+            # argument type now raises TypeError instead of compiling inside the loop
+            _period_k.disable_compile()
         command = PlantCommand(position_reference=q0, mode=MODE_RUN)
         scratch.step(command)
         scratch.step(command, out=PlantState())
+        if self._fused:             # the separate kernels too (the other options' path)
+            scratch._step_fast(command, None)
+            scratch._step_fast(command, PlantState())
 
     # ------------------------------------------------------------------ setup
     def _check_friction_step(self):
@@ -591,6 +739,7 @@ class ServoPlant:
                                    coupled=range(N_LEGS))
             self._bank_key = key
         bank = self._bank
+        self._bind_views()                           # the kernel's arguments of this bank
         bank.set_friction(self.coulomb, self.options.friction_velocity)
         self._D = bank.load_mass[:N_LEGS].copy()
         self._Ddiag = np.diag(self._D)
@@ -773,6 +922,8 @@ class ServoPlant:
             q0, load, qdot0 = self._rest
             self._bank.reset_at_rest(q0, load, qdot0, cmd[3] / self._kf)
             self._awaiting_first_command = False
+        if self._fused:
+            return self._step_fused(command, out)
         if self.fast:
             return self._step_fast(command, out)
         bank = self._bank
@@ -824,6 +975,83 @@ class ServoPlant:
         self._output(target)
         self.state = target
         return target
+
+    def _step_fused(self, command, out):
+        """_step_fast for dynamics_update 'period' without per-period disturbance draws, in
+        one kernel call (_period_k): same kernels, arrays, order and errors."""
+        bank = self._bank
+        hold = self._latched_brake or command is None or command.mode == MODE_HOLD
+        if hold:
+            rows = self._zero_rows
+        else:
+            if command.mode != MODE_RUN:
+                self._load_command(command)                 # raises CommandError
+            rows = (command.position_reference, command.compensation,
+                    command.velocity_feedforward, command.torque_feedforward) if HAVE_JIT \
+                else self._load_command(command)            # plain Python: converted
+        k = self._step_index
+        full = k % self._interval == 0 or hold != self._prepared_brake or self._hold_changed
+        if bank._pending:
+            raise RuntimeError('finish_coupled() must end the previous period first')
+        if not full:
+            if hold != bank._prepared_brake:
+                raise RuntimeError('prepare_coupled must follow a change of the brake state')
+            if bank._fresh == 'python':
+                bank._to_kernel()
+        s = out if out is not None else _new_state()
+        for attempt in (0, 1):
+            try:
+                status, any_mode, iterations, residual = _period_k(
+                    self._pw, self._ph, *self._bank_arenas, rows[0], rows[1], rows[2],
+                    rows[3], self._sat_before, hold, full, self.inner_steps, self.mass_scale,
+                    self.T, self._tool_pose, bank._any_mode, s.position, s.velocity,
+                    s.true_position, s.true_velocity, s.effort, s.current, s.saturated,
+                    s.platform_position, s.platform_velocity, s.tool_position, s.tool_axis,
+                    s.tool_rotation, s.tool_velocity, s.tool_angular_velocity)
+                break
+            except TypeError:
+                # a row that is not the compiled array type (float64, C order, writable;
+                # _warm_up closed the kernel to new types): nothing ran, convert and retry
+                if attempt or hold:
+                    raise
+                rows = self._load_command(command)          # converts, or raises
+        if status:
+            self._period_failed(status, command, hold, full, any_mode, iterations, residual)
+        bank.brake = hold
+        if full:
+            bank._prepared_brake = 1 if hold else 0
+        bank._fresh = 'kernel'
+        bank._any_mode = any_mode
+        self._prepared_brake = hold
+        self._hold_changed = False
+        self._step_index = k = k + 1
+        s.step_index = k
+        s.time = k * self.T
+        s.braking = hold
+        if self._measured:
+            self._measure(s)
+        self.state = s
+        return s
+
+    def _period_failed(self, status, command, hold, full, any_mode, iterations, residual):
+        """Raise the error of a failed _period_k, leaving the plant as _step_fast does."""
+        if status == _P_COMMAND:
+            self._load_command(command)                     # raises CommandError
+            raise CommandError('the command has a non-finite value')
+        bank = self._bank
+        bank.brake = hold
+        if status in (_P_LOAD_MAP, _P_FOLD):
+            raise np.linalg.LinAlgError('singular 3x3 matrix')
+        # the bank period ran (run_period's bookkeeping), then the forward kinematics failed
+        if full:
+            bank._prepared_brake = 1 if hold else 0
+        bank._fresh = 'kernel'
+        bank._any_mode = any_mode
+        self._prepared_brake = hold
+        self._hold_changed = False
+        if status == _P_FORWARD:
+            raise ForwardKinematicsError(iterations, residual, bank.q[:N_LEGS])
+        raise np.linalg.LinAlgError('singular 3x3 matrix')
 
     def _step_fast(self, command, out):
         """step() on the compiled kernels: same sequence and formulas as the numpy path."""
@@ -899,7 +1127,6 @@ class ServoPlant:
             self._J, self._Jinv, self._kg, s.tool_position, s.tool_axis, s.tool_rotation,
             s.tool_velocity, self._wdot, s.tool_angular_velocity)
         if status == 1:
-            from ompr_kinematics.core.parallel import ForwardKinematicsError
             raise ForwardKinematicsError(iterations, residual, bank.q[:N_LEGS])
         if status == 2:
             raise np.linalg.LinAlgError('singular 3x3 matrix')
