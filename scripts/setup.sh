@@ -96,6 +96,12 @@ if [[ -n "${OMPR_FORCE_BUILD:-}" || ! -f "$WS/install/setup.bash" || \
   step "compiling the hot-path kernels (numba cache)"
   (cd "$REPO" && source scripts/env.sh && python -m ompr_sim_plant.warm_up) \
     > "$WS/warm_up.log" 2>&1 || { cat "$WS/warm_up.log" >&2; false; }
+  # Bytecode of the packages next to their sources (git-ignored __pycache__): with
+  # PYTHONDONTWRITEBYTECODE set, as on some machines, every node process would compile
+  # them again (0.2-0.4 s of CPU per start); Python reads these and checks them against
+  # the sources' mtimes.
+  step "compiling the packages' bytecode"
+  "$VENV/bin/python" -m compileall -q "$WS/src" > /dev/null
   echo "$SRC_HASH" > "$STAMPS/workspace"
 else
   step "workspace already built (no source change)"
