@@ -137,9 +137,6 @@ def counts(bag):
 
 def faults(bag):
     from ompr_experiments.bag_reader import read_messages
-    from ompr_msgs.msg import Fault
-    import ompr_experiments.bag_reader as reader
-    reader.TYPES.setdefault('/ompr/fault', Fault)
     return [m for _, m in read_messages(str(bag), ['/ompr/fault'])['/ompr/fault']]
 
 

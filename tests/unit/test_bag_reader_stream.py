@@ -378,8 +378,9 @@ def test_iter_messages_yields_what_read_messages_holds(messy_bag):
     assert log_times == sorted(log_times)
     for topic in topics:
         assert [(t, m) for name, t, m in items if name == topic] == held[topic]
-    with pytest.raises(BagReadError, match='no message type known for /ompr/fault'):
-        iter_messages(str(messy_bag), ['/ompr/fault'])
+    with pytest.raises(BagReadError, match='no message type known for /ompr/unknown'):
+        iter_messages(str(messy_bag), ['/ompr/unknown'])
+    assert list(iter_messages(str(messy_bag), ['/ompr/fault'])) == []
 
 
 # ------------------------------------------------------------------ export

@@ -21,7 +21,8 @@ from mcap.reader import NonSeekingReader, make_reader
 from rclpy.serialization import deserialize_message
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from ompr_msgs.msg import ContourError, JointReference, RunDescription, ServoCommand, TaskReference
+from ompr_msgs.msg import (ContourError, Fault, JointReference, RunDescription, ServoCommand,
+                            TaskReference)
 from sensor_msgs.msg import JointState
 import yaml
 
@@ -42,7 +43,8 @@ TYPES = {
     '/ompr/servo_command': ServoCommand,
     '/ompr/contour_error': ContourError,
 }
-RUN_TOPICS = tuple(TYPES)          # what read_run reads (callers may add to TYPES)
+RUN_TOPICS = tuple(TYPES)          # what read_run reads
+TYPES['/ompr/fault'] = Fault       # for iter_messages / read_messages / export
 _LATCHED = ('/ompr/task_reference', '/ompr/joint_reference', '/ompr/run_description')
 _NS = 1_000_000_000
 
