@@ -268,34 +268,33 @@ _D3 = struct.Struct('<3d')
 _D7 = struct.Struct('<7d')
 
 
-def read_pose_position(data):
-    """geometry_msgs/PoseStamped CDR -> (sec, nanosec, x, y, z) of the position (m)."""
+def _after_header(data, needed, what):
+    """(header, offset of the 8-aligned body) of a stamped message with at least `needed`
+    bytes of body; CdrError naming `what` otherwise."""
     _check_encapsulation(data)
     header, offset = _read_header(data)
     offset = _align(offset, 8)
-    if offset + 56 > len(data):
-        raise CdrError('truncated PoseStamped')
+    if offset + needed > len(data):
+        raise CdrError('truncated %s' % what)
+    return header, offset
+
+
+def read_pose_position(data):
+    """geometry_msgs/PoseStamped CDR -> (sec, nanosec, x, y, z) of the position (m)."""
+    header, offset = _after_header(data, 56, 'PoseStamped')
     return (header.stamp.sec, header.stamp.nanosec) + _D3.unpack_from(data, offset)
 
 
 def read_twist_linear(data):
     """geometry_msgs/TwistStamped CDR -> (sec, nanosec, vx, vy, vz) of the linear part."""
-    _check_encapsulation(data)
-    header, offset = _read_header(data)
-    offset = _align(offset, 8)
-    if offset + 48 > len(data):
-        raise CdrError('truncated TwistStamped')
+    header, offset = _after_header(data, 48, 'TwistStamped')
     return (header.stamp.sec, header.stamp.nanosec) + _D3.unpack_from(data, offset)
 
 
 def read_contour_error_world(data):
     """ompr_msgs/ContourError CDR -> (sec, nanosec, step_index, error_world x y z (m),
     magnitude (m))."""
-    _check_encapsulation(data)
-    header, offset = _read_header(data)
-    offset = _align(offset, 8)
-    if offset + 8 > len(data):
-        raise CdrError('truncated ContourError')
+    header, offset = _after_header(data, 8, 'ContourError')
     step = _U64.unpack_from(data, offset)[0]
     _, offset = _read_string(data, offset + 8)            # estimator
     offset = _align(offset, 8)

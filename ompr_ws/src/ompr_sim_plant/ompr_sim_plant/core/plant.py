@@ -1018,12 +1018,7 @@ class ServoPlant:
         if status:
             self._period_failed(status, command, hold, full, any_mode, iterations, residual)
         bank.brake = hold
-        if full:
-            bank._prepared_brake = 1 if hold else 0
-        bank._fresh = 'kernel'
-        bank._any_mode = any_mode
-        self._prepared_brake = hold
-        self._hold_changed = False
+        self._bank_period_ran(hold, full, any_mode)
         self._step_index = k = k + 1
         s.step_index = k
         s.time = k * self.T
@@ -1032,6 +1027,16 @@ class ServoPlant:
             self._measure(s)
         self.state = s
         return s
+
+    def _bank_period_ran(self, hold, full, any_mode):
+        """run_period's bookkeeping after _period_k's bank period (full: prepared anew)."""
+        bank = self._bank
+        if full:
+            bank._prepared_brake = 1 if hold else 0
+        bank._fresh = 'kernel'
+        bank._any_mode = any_mode
+        self._prepared_brake = hold
+        self._hold_changed = False
 
     def _period_failed(self, status, command, hold, full, any_mode, iterations, residual):
         """Raise the error of a failed _period_k, leaving the plant as _step_fast does."""
@@ -1042,13 +1047,8 @@ class ServoPlant:
         bank.brake = hold
         if status in (_P_LOAD_MAP, _P_FOLD):
             raise np.linalg.LinAlgError('singular 3x3 matrix')
-        # the bank period ran (run_period's bookkeeping), then the forward kinematics failed
-        if full:
-            bank._prepared_brake = 1 if hold else 0
-        bank._fresh = 'kernel'
-        bank._any_mode = any_mode
-        self._prepared_brake = hold
-        self._hold_changed = False
+        # the bank period ran, then the forward kinematics failed
+        self._bank_period_ran(hold, full, any_mode)
         if status == _P_FORWARD:
             raise ForwardKinematicsError(iterations, residual, bank.q[:N_LEGS])
         raise np.linalg.LinAlgError('singular 3x3 matrix')
