@@ -93,7 +93,9 @@ class StateImages:
     geometry_msgs/PoseStamped (the true tool point S and the tool frame, z = w, world) and
     TwistStamped (tool point velocity and angular velocity, world), rosgraph_msgs/Clock.
     `fill(state, period_ns)` writes state k (stamps k * T) into all four; publish
-    `joint.to_bytes()` etc. `serialize`: rclpy.serialization.serialize_message."""
+    `joint.to_bytes()` etc. `fill_joint` and `fill_tool` are its two halves (the joint
+    state, which the controller waits for, and the rest). `serialize`:
+    rclpy.serialization.serialize_message."""
 
     def __init__(self, serialize, names):
         stamp = STAMP_FIELDS
@@ -126,6 +128,11 @@ class StateImages:
         self._e = self.joint.fields['effort']
 
     def fill(self, state, period_ns):
+        self.fill_joint(state, period_ns)
+        self.fill_tool(state)
+
+    def fill_joint(self, state, period_ns):
+        """The stamps of all four images and the joint state."""
         sec, nanosec = sim_time_of_step(state.step_index, period_ns)
         for sec_view, nanosec_view in self._stamps:
             sec_view[0] = sec
@@ -133,6 +140,9 @@ class StateImages:
         self._p[:] = state.position
         self._v[:] = state.velocity
         self._e[:] = state.effort
+
+    def fill_tool(self, state):
+        """The tool pose and twist (after fill_joint of the same state)."""
         pose = self._pose
         pose[0:3] = state.tool_position
         if np.all(np.isfinite(state.tool_rotation)):

@@ -206,22 +206,24 @@ class ContourControllerNode(Node):
         self.publish_output(msg, self.controller.step(k, q, qdot))
 
     def publish_output(self, state, out):
+        # the command first, filled and sent before the contour error is even written:
+        # the plant steps while we do the rest
         stamp = state.header.stamp
-        for image in (self.command_image, self.error_image):
-            fields = image.fields
-            fields['sec'][0] = stamp.sec
-            fields['nanosec'][0] = stamp.nanosec
-            fields['step_index'][0] = out.step_index
-        fields = self.command_image.fields
-        for name in _COMMAND_FIELDS:
-            fields[name][:] = getattr(out, name)
-        fields = self.error_image.fields
-        for name in _ERROR_FIELDS:
-            fields[name][:] = getattr(out, name)
-        command = self.command_image.to_bytes()
-        self.command_pub.publish(command)    # first: the plant steps while we publish the rest
-        self.error_pub.publish(self.error_image.to_bytes())
+        command = self._fill(self.command_image, _COMMAND_FIELDS, stamp, out).to_bytes()
+        self.command_pub.publish(command)
+        self.error_pub.publish(self._fill(self.error_image, _ERROR_FIELDS, stamp,
+                                          out).to_bytes())
         self.last_step, self.last_command = out.step_index, command
+
+    @staticmethod
+    def _fill(image, names, stamp, out):
+        fields = image.fields
+        fields['sec'][0] = stamp.sec
+        fields['nanosec'][0] = stamp.nanosec
+        fields['step_index'][0] = out.step_index
+        for name in names:
+            fields[name][:] = getattr(out, name)
+        return image
 
     def publish_hold(self, state, k, advance=True):
         cmd = ServoCommand()

@@ -350,26 +350,33 @@ class ServoPlantNode(Node):
             stats['ignored_old'] += 1
             return
         command = self.command_reader.read(msg)
+        if lockstep:
+            try:        # ServoPlant.step checks the command; a bad one changes nothing
+                self.plant.step(command, out=self.state)
+            except CommandError as error:
+                self._reject('bad_command', 'step %d: %s' % (idx, error), k)
+                return
+            self.advance(command, stepped=True)
+            return
         try:
             self.plant.check_command(command)
         except CommandError as error:
             self._reject('bad_command', 'step %d: %s' % (idx, error), k)
             return
-        if lockstep:
-            self.advance(command)
-        else:
-            self.command_reader.keep()
-            sent = self.publish_times.get(idx)
-            if sent is not None:
-                self.latencies.append(time.monotonic() - sent)
-                if len(self.latencies) > 100000:
-                    del self.latencies[:50000]
-            self.latest = command
-            self.latest_time = time.monotonic()
+        self.command_reader.keep()
+        sent = self.publish_times.get(idx)
+        if sent is not None:
+            self.latencies.append(time.monotonic() - sent)
+            if len(self.latencies) > 100000:
+                del self.latencies[:50000]
+        self.latest = command
+        self.latest_time = time.monotonic()
 
-    def advance(self, command):
-        """Apply `command` (or hold with None) for step k and publish state k + 1."""
-        self.plant.step(command, out=self.state)
+    def advance(self, command, stepped=False):
+        """Apply `command` (or hold with None) for step k and publish state k + 1
+        (stepped: the plant has already stepped with it)."""
+        if not stepped:
+            self.plant.step(command, out=self.state)
         self.k = self.state.step_index
         if command is not None:
             self.stats['applied'] += 1
@@ -421,8 +428,9 @@ class ServoPlantNode(Node):
         now = time.monotonic()
         s = self.state
         images = self.images
-        images.fill(s, self.period_ns)
+        images.fill_joint(s, self.period_ns)
         self.joint_pub.publish(images.joint.to_bytes())
+        images.fill_tool(s)
         self.pose_pub.publish(images.pose.to_bytes())
         self.twist_pub.publish(images.twist.to_bytes())
         if self.clock_wanted:
