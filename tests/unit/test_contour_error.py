@@ -117,8 +117,11 @@ def test_stable_form_equals_eq35_and_eq39(et, en, eb, rho):
     e = np.array([[et, en, eb]])
     stable = ce.osculating_circle(e, [rho])
     direct = ce.eq35_direct(e, np.array([rho]))
-    # (eq. 35 as printed cancels in rho / d - 1: rounding ~ 1e-16 rho)
-    np.testing.assert_allclose(stable, direct, atol=1e-15 + 1e-15 * rho)
+    # (eq. 35 as printed cancels in rho / d - 1, d the distance to the centre of
+    # curvature: its rounding is ~1e-16 |e| rho / d, large near the centre; e.g. rho = en =
+    # 1 mm, et = 8e-11 m gave 1.8e-12 m)
+    d = math.hypot(et, en - rho)
+    np.testing.assert_allclose(stable, direct, atol=1e-15 + 1e-15 * rho * max(1.0, rho / d))
     # eq. (39): eps = K E_F + delta, K = diag(H, H, -1), delta = (0, -H rho, 0)
     h, h_rho, _ = ce.osculating_gain(e, [rho])
     k = np.diag([h[0], h[0], -1.0])
