@@ -108,7 +108,7 @@ def _request_qos(reliability, durability, depth):
     """The recorder's subscription QoS; depth None: keep all (recorded_topics)."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_ALL if depth is None else HistoryPolicy.KEEP_LAST,
-        depth=1000 if depth is None else depth,
+        depth=depth or 0,
         reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
                      else ReliabilityPolicy.BEST_EFFORT),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if durability == 'transient_local'
@@ -622,11 +622,6 @@ class Recorder(Node):
     def dropped_count(self):
         """Messages the recorder took but could not queue (max_queue full)."""
         return self._dropped
-
-    @property
-    def lost_count(self):
-        """Messages the middleware reports lost before they reached the recorder."""
-        return self._lost
 
     def topic_lost_counts(self):
         """{topic: messages lost in the middleware} of the topics that lost any."""

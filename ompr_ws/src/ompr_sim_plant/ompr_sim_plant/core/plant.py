@@ -1019,7 +1019,12 @@ class ServoPlant:
             self._period_failed(status, command, hold, full, any_mode, iterations, residual)
         bank.brake = hold
         self._bank_period_ran(hold, full, any_mode)
-        self._step_index = k = k + 1
+        return self._end_period(s, hold)
+
+    def _end_period(self, s, hold):
+        """The plant is one period on: its step index, and state s's index, time (s) and
+        brake flag; then the measurement options. Returns s, the plant's state now."""
+        self._step_index = k = self._step_index + 1
         s.step_index = k
         s.time = k * self.T
         s.braking = hold
@@ -1098,18 +1103,11 @@ class ServoPlant:
             self._hold_changed = False
             # warm start: r2 + r2dot T (first order), then Newton
             self._fast_forward(self.T, o.tool_pose, target)
-        self._step_index = k = k + 1
-        target.step_index = k
-        target.time = k * self.T
-        target.braking = hold
         _output_k(pw, ph, bank.q, bank.v, bank.i, bank.saturation_count, self._sat_before,
                   target.position, target.velocity, target.true_position,
                   target.true_velocity, target.effort, target.current, target.saturated,
                   target.platform_position, target.platform_velocity)
-        if self._quantise or self._random_measure:
-            self._measure(target)
-        self.state = target
-        return target
+        return self._end_period(target, hold)
 
     def _fast_dynamics(self, pw, ph, full):
         bank = self._bank

@@ -352,11 +352,9 @@ class ServoPlantNode(Node):
         command = self.command_reader.read(msg)
         if lockstep:
             try:        # ServoPlant.step checks the command; a bad one changes nothing
-                self.plant.step(command, out=self.state)
+                self.advance(command)
             except CommandError as error:
                 self._reject('bad_command', 'step %d: %s' % (idx, error), k)
-                return
-            self.advance(command, stepped=True)
             return
         try:
             self.plant.check_command(command)
@@ -372,11 +370,10 @@ class ServoPlantNode(Node):
         self.latest = command
         self.latest_time = time.monotonic()
 
-    def advance(self, command, stepped=False):
-        """Apply `command` (or hold with None) for step k and publish state k + 1
-        (stepped: the plant has already stepped with it)."""
-        if not stepped:
-            self.plant.step(command, out=self.state)
+    def advance(self, command):
+        """Apply `command` (or hold with None) for step k and publish state k + 1; a bad
+        command raises CommandError from ServoPlant.step before anything changed."""
+        self.plant.step(command, out=self.state)
         self.k = self.state.step_index
         if command is not None:
             self.stats['applied'] += 1
