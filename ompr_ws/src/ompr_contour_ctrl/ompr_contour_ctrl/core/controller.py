@@ -414,20 +414,10 @@ class ContourController:
         if out.shape[0] < _OUT_SIZE or q_measured.shape[0] < 5:
             raise ValueError('step_into needs 35 output and 5 position values, got %d, %d'
                              % (out.shape[0], q_measured.shape[0]))
-        cc = self.cross_coupling
-        if cc is not None:
-            first = cc.previous_error is None
-            if first:
-                cc.previous_error = np.zeros(3)
-            return _step_kernel(k * self.period, q_measured, self._coefficients, self._values,
-                                self._cf, self._ci, cc.integral, cc.derivative,
-                                cc.previous_error, cc.output, first, out)
-        integral, derivative, previous, output = self._scratch3
-        return _step_kernel(k * self.period, q_measured, self._coefficients, self._values,
-                            self._cf, self._ci, integral, derivative, previous, output, False,
-                            out)
+        return self._kernel_step(k, q_measured, out)
 
-    def _step_fast(self, k, q):
+    def _kernel_step(self, k, q, buf):
+        """The compiled step of period k into buf (OUTPUT_IMAGE layout); returns rho (m)."""
         cc = self.cross_coupling
         if cc is not None:
             first = cc.previous_error is None
@@ -437,10 +427,13 @@ class ContourController:
         else:
             first = False
             state = self._scratch3
-        buf = np.empty(_OUT_SIZE)
         integral, derivative, previous, output = state
-        rho = _step_kernel(k * self.period, q, self._coefficients, self._values, self._cf,
-                           self._ci, integral, derivative, previous, output, first, buf)
+        return _step_kernel(k * self.period, q, self._coefficients, self._values, self._cf,
+                            self._ci, integral, derivative, previous, output, first, buf)
+
+    def _step_fast(self, k, q):
+        buf = np.empty(_OUT_SIZE)
+        rho = self._kernel_step(k, q, buf)
         out = ControlOutput.__new__(ControlOutput)
         out.__dict__.update(
             step_index=int(k), position_reference=buf[0:5], compensation=buf[5:10],
