@@ -1,7 +1,8 @@
 """The contour_controller node through topics: it answers a joint state with a command
 whose compensation reduces the contour error, answers a repeated state identically, and
-rejects bad joint states (NaN/Inf, wrong names, a missing axis) with a fault and
-MODE_HOLD commands only, never a command computed from bad data."""
+rejects bad joint states (NaN/Inf, wrong names, a missing axis, bytes that are no
+JointState) with a fault and MODE_HOLD commands only, never a command computed from bad
+data."""
 
 import math
 
@@ -150,6 +151,21 @@ def test_bad_joint_state_faults_and_holds(graph, spin_until, case):
     graph.send(11, good)                                   # the fault is latched
     assert spin_until(graph.executor, lambda: len(graph.commands) == 3, 10.0)
     assert graph.commands[2].mode == ServoCommand.MODE_HOLD
+
+
+def test_malformed_joint_state_faults_and_holds(graph, spin_until):
+    good = _reference_at(10)
+    graph.send(9, good)
+    assert spin_until(graph.executor, lambda: len(graph.commands) == 1, 10.0)
+    graph.state_pub.publish(b'\x00\x01\x00\x00' + b'\xff' * 40)   # CDR header, no JointState
+    assert spin_until(graph.executor, lambda: graph.faults, 10.0)
+    fault = graph.faults[0]
+    assert fault.code == 'bad_joint_state' and fault.severity == Fault.SEVERITY_HOLD
+    assert 'malformed joint state (44 bytes' in fault.message and fault.step_index == 9
+    graph.send(10, good)                                   # the node lives on, holding
+    assert spin_until(graph.executor, lambda: len(graph.commands) == 2, 10.0)
+    assert graph.commands[1].mode == ServoCommand.MODE_HOLD
+    assert len(graph.errors) == 1
 
 
 def test_states_before_the_reference_are_not_answered(ros_context, spin_until):

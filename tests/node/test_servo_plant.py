@@ -37,6 +37,7 @@ PERIOD_NS = 1_000_000
 DURATION = 0.03            # s of reference
 SETTLE = 0.01              # s
 FINAL_STEP = 40
+GARBAGE = b'\x00\x01\x00\x00' + b'\xff' * 40    # a CDR header, then no ServoCommand
 
 
 def _reference():
@@ -66,7 +67,8 @@ def command_for(k):
 
 class Controller(Node):
     """Answers every joint state k with one ServoCommand k (the lock-step protocol);
-    `policy(k)` may return 'skip' (no answer), 'nan', 'stale', 'future' or None."""
+    `policy(k)` may return 'skip' (no answer), 'nan', 'stale', 'future', 'garbage' (bytes
+    that are no ServoCommand) or None."""
 
     def __init__(self, context, policy=None):
         super().__init__('test_controller', context=context)
@@ -122,7 +124,9 @@ class Controller(Node):
             self.pub.publish(self.make(k, index=max(k - 2, 0)))
         elif action == 'future':
             self.pub.publish(self.make(k, index=k + 5))
-        if action in ('nan', 'stale', 'future'):
+        elif action == 'garbage':
+            self.pub.publish(GARBAGE)
+        if action in ('nan', 'stale', 'future', 'garbage'):
             return                                  # the valid answer comes on republish
         self.answered[k] = self.make(k)
         self.pub.publish(self.answered[k])
@@ -216,14 +220,14 @@ def test_missing_command_raises_the_fault_and_stops(graph, spin_until):
 
 
 def test_bad_commands_are_rejected_and_not_applied(graph, spin_until):
-    bad = {3: 'nan', 6: 'future', 9: 'stale'}
+    bad = {3: 'nan', 6: 'future', 9: 'stale', 12: 'garbage'}
     g = graph(policy=lambda k: bad.get(k))
     g.controller.send_reference()
     assert spin_until(g.executor, lambda: g.plant.done, 60.0)
     assert g.plant.exit_code == 0
     assert spin_until(g.executor, lambda: FINAL_STEP in g.controller.states, 5.0)
     st = g.plant.stats
-    assert st['rejected'] == 2                           # the NaN and the future one
+    assert st['rejected'] == 3                   # the NaN, the future one and the garbage
     assert st['future'] == 1
     assert st['ignored_old'] >= 1                        # the stale one (older index)
     assert spin_until(g.executor, lambda: {'bad_command', 'future_step_index'} <=

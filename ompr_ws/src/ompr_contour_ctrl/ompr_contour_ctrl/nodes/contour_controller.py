@@ -7,9 +7,10 @@ Subscribes /ompr/joint_reference (latched) and /joint_states; answers every join
 of step k with one ompr_msgs/ServoCommand (step_index k) on /ompr/servo_command and one
 ompr_msgs/ContourError on /ompr/contour_error (the lock-step protocol of
 docs/architecture.md; against a real-time plant the same answers are simply the latest
-command). A joint state with NaN/Inf, wrong names or a missing axis is rejected: the
-controller latches a fault (/ompr/fault), logs it and from then on answers with
-MODE_HOLD commands only; it never sends a command computed from bad data.
+command). A joint state with NaN/Inf, wrong names or a missing axis, or bytes that are no
+JointState at all, is rejected: the controller latches a fault (/ompr/fault), logs it and
+from then on answers with MODE_HOLD commands only; it never sends a command computed from
+bad data.
 """
 
 import math
@@ -162,8 +163,15 @@ class ContourControllerNode(Node):
         try:
             msg = self.read_joint_state(data)
         except CdrError:                     # another sender's layout: the message path
-            msg = deserialize_message(data, JointState)
-        self.on_joint_state(msg)
+            try:
+                msg = deserialize_message(data, JointState)
+            except RuntimeError as error:    # not a JointState at all (rclpy's RMWError)
+                if not self.faulted:
+                    self.raise_fault('bad_joint_state', 'malformed joint state (%d bytes: '
+                                     '%s): holding' % (len(data), error),
+                                     max(self.last_step, 0))
+                return                       # no step to answer: the plant's next states
+        self.on_joint_state(msg)             # get hold answers
 
     def on_joint_state(self, msg):
         """A JointState, or a view of one (its arrays numpy, ompr_kinematics.wire)."""

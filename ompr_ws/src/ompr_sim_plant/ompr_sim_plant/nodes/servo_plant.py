@@ -16,8 +16,9 @@ last reference sample + settle_time: final state, summary, exit 0.
 Real time: a steady wall-clock timer at T steps the plant with the latest command; late,
 missing and stale commands are counted (/diagnostics, log); a command older than
 stale_command_limit makes the plant hold (brake) until fresh commands come again.
-Commands with NaN/Inf, a wrong size, an unknown mode or a future step index are rejected
-and logged, never applied; older step indices are ignored.
+Commands with NaN/Inf, a wrong size, an unknown mode or a future step index, and bytes
+that are no ServoCommand at all, are rejected and logged, never applied; older step
+indices are ignored.
 """
 
 import math
@@ -320,8 +321,16 @@ class ServoPlantNode(Node):
             self.raise_fault(code, 'command rejected: %s' % text, Fault.SEVERITY_WARN, k)
 
     def on_raw_command(self, data):
-        if self.phase == _RUNNING:
-            self.on_command(read_servo_command_bytes(data))
+        if self.phase != _RUNNING:
+            return
+        try:
+            msg = read_servo_command_bytes(data)
+        except RuntimeError as error:        # not a ServoCommand at all (rclpy's RMWError)
+            self.stats['commands'] += 1
+            self._reject('bad_command', 'malformed command (%d bytes: %s)' % (len(data), error),
+                         self.k)
+            return
+        self.on_command(msg)
 
     def on_command(self, msg):
         """A ServoCommand, or a view of one (its arrays numpy, ompr_kinematics.wire)."""
