@@ -9,9 +9,13 @@ Every figure is measured in this run, next to its reference:
                           messages), measured before, between and after the --rounds graph
                           runs below (median)
   lockstep_steps_hz       the lock-step graph with the recorder at 1 kHz control
-                          (scripts/run_experiment.sh, arc, ff_ccc; bench_lockstep.py)
+                          (scripts/run_experiment.sh, arc, ff_ccc; bench_lockstep.py),
+                          every node its own process
   lockstep_vs_pingpong    per round: the graph run's rate / the mean of the ping-pongs
                           right before and after it; the median over the rounds (goal >= 1.0)
+  lockstep_composed_steps_hz, lockstep_composed_vs_pingpong
+                          the same with the plant and the controller composed in one
+                          process (run_experiment.sh --compose), in the same rounds
   batch_rtf, controller_step_us, plant_step_us
                           bench_hotpath.py (the batch loop on the paper's whole arc;
                           goal batch_rtf >= 20)
@@ -77,42 +81,58 @@ def _arc_params(folder, sim_seconds, name):
     return path
 
 
+DEPLOYMENTS = {
+    # figure prefix: (run_experiment.sh --compose, what runs in which process)
+    'lockstep': (False, 'every node its own process (run_experiment.sh)'),
+    'lockstep_composed': (True, 'servo_plant and contour_controller composed in one '
+                          'process, the recorder and the others apart (--compose)'),
+}
+
+
 def lockstep(work, seconds, pingpong_seconds, rounds):
-    """`rounds` graph runs, each between two ping-pongs (p0 g1 p1 g2 p2 ...): the machine's
-    speed drifts over minutes (a VM's stolen time), so every graph run is compared with the
-    ping-pongs right around it and the figures are the medians over the rounds."""
+    """`rounds` rounds, each a graph run of every deployment between two ping-pongs
+    (p0 g1 c1 p1 c2 g2 p2 ..., the order alternating): the machine's speed drifts over
+    minutes (a VM's stolen time), so every graph run is compared with the ping-pongs right
+    around it and the figures are the medians over the rounds."""
     import statistics
     params = _arc_params(work, seconds, 'lockstep.yaml')
     pingpongs = [_pingpong(pingpong_seconds)]
-    runs, ratios = [], []
+    runs = {name: [] for name in DEPLOYMENTS}
+    ratios = {name: [] for name in DEPLOYMENTS}
     for index in range(rounds):
-        r = bench_lockstep.run_graph('arc', 'ff_ccc', None,
-                                     os.path.join(work, 'lockstep%d' % index), params=params)
+        order = list(DEPLOYMENTS) if index % 2 == 0 else list(reversed(DEPLOYMENTS))
+        for name in order:
+            runs[name].append(bench_lockstep.run_graph(
+                'arc', 'ff_ccc', None, os.path.join(work, '%s%d' % (name, index)),
+                params=params, compose=DEPLOYMENTS[name][0]))
         pingpongs.append(_pingpong(pingpong_seconds))
         reference = 0.5 * (pingpongs[-2]['value'] + pingpongs[-1]['value'])
-        runs.append(r)
-        ratios.append(r['steps_hz'] / reference)
+        for name in DEPLOYMENTS:
+            ratios[name].append(runs[name][-1]['steps_hz'] / reference)
     values = [p['value'] for p in pingpongs]
-    median_run = sorted(runs, key=lambda r: r['steps_hz'])[len(runs) // 2]
     bench_common.emit('pingpong_hz', round(statistics.median(values), 1), 'round_trips/s',
                       runs=values, executor='SingleThreadedExecutor.spin',
                       message='ompr_msgs/ServoCommand', processes=2,
                       rtt_ms_p50=statistics.median(p['rtt_ms_p50'] for p in pingpongs),
                       load_average=bench_common.load_average())
-    bench_common.emit('lockstep_steps_hz', round(median_run['steps_hz'], 1), 'steps/s',
-                      runs=[round(r['steps_hz'], 1) for r in runs], path='arc',
-                      strategy='ff_ccc', control_rate_hz=1000, recorder=True,
-                      steps=median_run['steps'], wall_s=median_run['wall_s'],
-                      sim_s_per_wall_s=round(median_run['rtf'], 3),
-                      recorded_every_step=all(r['recorded_all'] for r in runs),
-                      recorder_lost=[r['recorder_lost'] for r in runs],
-                      recorded_joint_states=median_run['counts'].get('/joint_states'),
-                      executor=os.environ.get('OMPR_EXECUTOR', 'events'),
-                      load_average=bench_common.load_average())
-    bench_common.emit('lockstep_vs_pingpong', round(statistics.median(ratios), 3), 'ratio',
-                      goal=1.0, rounds=[round(x, 3) for x in ratios],
-                      definition='per round: lockstep_steps_hz / mean of the ping-pongs '
-                      'before and after that graph run; value: the median over the rounds')
+    for name, (_, deployment) in DEPLOYMENTS.items():
+        median_run = sorted(runs[name], key=lambda r: r['steps_hz'])[len(runs[name]) // 2]
+        bench_common.emit('%s_steps_hz' % name, round(median_run['steps_hz'], 1), 'steps/s',
+                          runs=[round(r['steps_hz'], 1) for r in runs[name]], path='arc',
+                          strategy='ff_ccc', control_rate_hz=1000, recorder=True,
+                          deployment=deployment,
+                          steps=median_run['steps'], wall_s=median_run['wall_s'],
+                          sim_s_per_wall_s=round(median_run['rtf'], 3),
+                          recorded_every_step=all(r['recorded_all'] for r in runs[name]),
+                          recorder_lost=[r['recorder_lost'] for r in runs[name]],
+                          recorded_joint_states=median_run['counts'].get('/joint_states'),
+                          executor=os.environ.get('OMPR_EXECUTOR', 'events'),
+                          load_average=bench_common.load_average())
+        bench_common.emit('%s_vs_pingpong' % name, round(statistics.median(ratios[name]), 3),
+                          'ratio', goal=1.0, rounds=[round(x, 3) for x in ratios[name]],
+                          definition='per round: %s_steps_hz / mean of the ping-pongs '
+                          'before and after that round; value: the median over the rounds'
+                          % name)
 
 
 def hotpath(repeat):
@@ -223,8 +243,8 @@ def main(argv=None):
                         'soak')
     parser.add_argument('--lockstep-s', type=float, default=10.5)
     parser.add_argument('--pingpong-s', type=float, default=5.0)
-    parser.add_argument('--rounds', type=int, default=3, help='graph runs of the lock-step '
-                        'figure, each between two ping-pongs')
+    parser.add_argument('--rounds', type=int, default=5, help='rounds of the lock-step '
+                        'figures: a graph run of each deployment between two ping-pongs')
     parser.add_argument('--rss-sim', type=float, default=600.0)
     parser.add_argument('--rss-warmup', type=float, default=10.0)
     parser.add_argument('--soak', type=float, default=60.0)

@@ -8,7 +8,7 @@ summary line: lockstep_steps_hz = plant steps / wall s from state 0 to the final
 (/joint_states and /ompr/servo_command message counts >= steps: the recorder kept up).
 
     benchmarks/bench_lockstep.py [--path arc] [--strategy ff_ccc] [--duration 10]
-                                 [--executor events|single] [--keep DIR]
+                                 [--executor events|single] [--compose] [--keep DIR]
 
 Prints one JSON line (figure lockstep_steps_hz). Loopback profile, a domain of its own.
 """
@@ -30,8 +30,9 @@ SUMMARY = re.compile(r'run complete: (\d+) steps \(([\d.]+) s sim\) in ([\d.]+) 
 
 
 def run_graph(path, strategy, duration, out_dir, params=None, executor=None, rate=1000,
-              mode='lockstep', timeout=1800, extra_env=None):
-    """One run_experiment.sh run; returns a dict of its figures (raises on failure)."""
+              mode='lockstep', timeout=1800, extra_env=None, compose=False):
+    """One run_experiment.sh run (--compose: plant and controller in one process); returns
+    a dict of its figures (raises on failure)."""
     env = dict(os.environ)
     if executor:
         env['OMPR_EXECUTOR'] = executor
@@ -43,11 +44,14 @@ def run_graph(path, strategy, duration, out_dir, params=None, executor=None, rat
         command += ['--duration', str(duration)]
     if params:
         command += ['--params', params]
+    if compose:
+        command.append('--compose')
     result = subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=env)
     if result.returncode != 0:
         raise RuntimeError('run_experiment.sh failed (%d): %s%s' % (
             result.returncode, result.stdout[-2000:], result.stderr[-2000:]))
-    log = open(os.path.join(out_dir, 'logs', 'servo_plant.log'), encoding='utf-8').read()
+    log = open(os.path.join(out_dir, 'logs', 'plant_and_controller.log' if compose else
+                            'servo_plant.log'), encoding='utf-8').read()
     match = SUMMARY.search(log)
     if not match:
         raise RuntimeError('no summary in the plant log: %s' % log[-2000:])
@@ -71,6 +75,8 @@ def main(argv=None):
     parser.add_argument('--strategy', default='ff_ccc')
     parser.add_argument('--duration', type=float, default=10.0)
     parser.add_argument('--executor', choices=('events', 'single'))
+    parser.add_argument('--compose', action='store_true',
+                        help='plant and controller composed in one process')
     parser.add_argument('--keep', help='keep the bag in this directory')
     parser.add_argument('--domain', type=int)
     args = parser.parse_args(argv)
@@ -78,8 +84,10 @@ def main(argv=None):
     work = tempfile.mkdtemp(prefix='bench_lockstep_')
     try:
         out = os.path.join(work, 'run')
-        r = run_graph(args.path, args.strategy, args.duration, out, executor=args.executor)
-        bench_common.emit('lockstep_steps_hz', round(r['steps_hz'], 1), 'steps/s',
+        r = run_graph(args.path, args.strategy, args.duration, out, executor=args.executor,
+                      compose=args.compose)
+        bench_common.emit('lockstep_composed_steps_hz' if args.compose else
+                          'lockstep_steps_hz', round(r['steps_hz'], 1), 'steps/s',
                           path=args.path, strategy=args.strategy, control_rate_hz=1000,
                           recorder=True, steps=r['steps'], wall_s=r['wall_s'],
                           sim_s_per_wall_s=round(r['rtf'], 3),

@@ -6,8 +6,9 @@
 #   benchmarks/run.sh --quick    # short versions of everything (~5-8 min on 2 cores), a smoke run
 #   benchmarks/run.sh --skip rss,soak
 #
-# Figures: pingpong_hz, lockstep_steps_hz, lockstep_vs_pingpong, batch_rtf,
-# controller_step_us, plant_step_us, closed_loop_step_us, recorder_rss_mb, realtime_soak
+# Figures: pingpong_hz, lockstep_steps_hz, lockstep_vs_pingpong (and both again as
+# lockstep_composed_*: plant and controller in one process), batch_rtf, controller_step_us,
+# plant_step_us, closed_loop_step_us, recorder_rss_mb, realtime_soak
 # (benchmarks/bench_all.py says how each is measured; docs/performance.md has a run's
 # numbers). Loopback DDS profile and a ROS domain of the benchmark's own, like the tests.
 set -euo pipefail

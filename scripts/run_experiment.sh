@@ -5,6 +5,7 @@
 #                             --strategy <pid|ccc|ff_ccc|ff_ccc_ilc> --out DIR
 #                             [--duration S] [--passes N] [--rate HZ]
 #                             [--mode lockstep|realtime] [--seed N] [--params FILE] [--quiet]
+#                             [--compose]
 #
 # Every node is started with `ros2 run` (the real ros2cli where present, else the project's
 # fallback), each in a process group of its own: recorder, trajectory_planner,
@@ -15,12 +16,17 @@
 # exits 1 naming the node. Bad options or parameter files: exit 2 before any node starts.
 # --passes N: N passes of the same path in one run (--duration is that of one pass); the
 # report then also gives the contour error of every pass.
+# --compose: servo_plant and contour_controller composed in one process
+# (`ros2 run ompr_experiments plant_and_controller`, log plant_and_controller.log): the
+# same nodes, topics and bag, a faster lock-step exchange (docs/performance.md); a
+# failure of either node stops both, the plant braking first.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 2; }
+usage() { sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 2; }
 
 PATH_NAME="" STRATEGY="" OUT="" DURATION="" PASSES="" RATE=1000 MODE=lockstep SEED=0 PARAMS="" QUIET=0
+COMPOSE=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --path) PATH_NAME="${2:?}"; shift 2 ;;
@@ -33,6 +39,7 @@ while [[ $# -gt 0 ]]; do
     --seed) SEED="${2:?}"; shift 2 ;;
     --params) PARAMS="${2:?}"; shift 2 ;;
     --quiet) QUIET=1; shift ;;
+    --compose) COMPOSE=1; shift ;;
     -h|--help) usage ;;
     *) echo "run_experiment: error: unknown option $1" >&2; usage ;;
   esac
@@ -61,10 +68,16 @@ eval "$ASSIGNMENTS"                      # ROBOT_FILE, GAINS_FILE, BAG_DIR
 PARAM_FILES=(--params-file "$WORK/run.yaml")
 [[ -n "$PARAMS" ]] && PARAM_FILES+=(--params-file "$(cd "$(dirname "$PARAMS")" && pwd)/$(basename "$PARAMS")")
 
-NODES=(recorder trajectory_planner serial_inverse_solver servo_plant contour_controller)
 declare -A PACKAGE=([recorder]=ompr_experiments [trajectory_planner]=ompr_contour_ctrl
                     [serial_inverse_solver]=ompr_kinematics [servo_plant]=ompr_sim_plant
-                    [contour_controller]=ompr_contour_ctrl)
+                    [contour_controller]=ompr_contour_ctrl
+                    [plant_and_controller]=ompr_experiments)
+if [[ $COMPOSE == 1 ]]; then
+  PLANT=plant_and_controller; LOOP=(plant_and_controller)
+else
+  PLANT=servo_plant; LOOP=(servo_plant contour_controller)
+fi
+NODES=(recorder trajectory_planner serial_inverse_solver "${LOOP[@]}")
 declare -A PID=() RC=() NODE_OF=()
 # bash >= 5.1: `wait -n -p` returns as soon as one node ends (no polling while the graph runs)
 WAIT_N=0; (( BASH_VERSINFO[0] > 5 || (BASH_VERSINFO[0] == 5 && BASH_VERSINFO[1] >= 1) )) && WAIT_N=1
@@ -102,7 +115,7 @@ stop_nodes() {  # stop_nodes <node>...: SIGINT to the process group of every one
 }
 
 finish() {  # stop what still runs (the recorder last), keep the logs next to the bag
-  stop_nodes contour_controller serial_inverse_solver trajectory_planner servo_plant
+  stop_nodes contour_controller serial_inverse_solver trajectory_planner "$PLANT"
   stop_nodes recorder
   mkdir -p "$BAG_DIR/logs"
   cp "$WORK"/*.log "$WORK/run.yaml" "$BAG_DIR/logs/" 2>/dev/null || true
@@ -124,7 +137,7 @@ fail() {  # fail <node> <text>
   exit 1
 }
 
-say "run_experiment: $PATH_NAME / $STRATEGY ($MODE, $RATE Hz, seed $SEED) -> $BAG_DIR"
+say "run_experiment: $PATH_NAME / $STRATEGY ($MODE, $RATE Hz, seed $SEED$([[ $COMPOSE == 1 ]] && echo ', composed')) -> $BAG_DIR"
 
 # The recorder first, so that it holds every message from the first one on.
 start_node recorder
@@ -134,7 +147,7 @@ for _ in $(seq 1 600); do
   sleep 0.05
 done
 grep -q "recording .* topics to" "$WORK/recorder.log" || fail recorder "did not start within 30 s"
-for name in trajectory_planner serial_inverse_solver servo_plant contour_controller; do
+for name in trajectory_planner serial_inverse_solver "${LOOP[@]}"; do
   start_node "$name"
 done
 
@@ -143,7 +156,7 @@ while :; do
   for name in "${NODES[@]}"; do
     alive "$name" && continue
     reap "$name"
-    if [[ "$name" == servo_plant && "${RC[$name]}" == 0 ]]; then
+    if [[ "$name" == "$PLANT" && "${RC[$name]}" == 0 ]]; then
       break 2                            # the run is complete
     fi
     if [[ "$name" == contour_controller ]] && alive servo_plant; then
@@ -154,7 +167,7 @@ while :; do
   done
   if [[ $TTY == 1 || $WAIT_N == 0 ]]; then
     if [[ $TTY == 1 ]]; then
-      line="$(grep -o 'step [0-9]*/[0-9]* ([0-9]* %).*' "$WORK/servo_plant.log" 2>/dev/null \
+      line="$(grep -o 'step [0-9]*/[0-9]* ([0-9]* %).*' "$WORK/$PLANT.log" 2>/dev/null \
               | tail -n 1 || true)"
       [[ -n "$line" ]] && printf '\r  %s' "$line"
     fi

@@ -2,10 +2,11 @@
 process) and the batch mode (the same cores in one loop) give the same tool trajectory,
 to 1e-9 m, for every strategy and path of the paper, with the same seed and parameter
 file: short versions (1 s of each path, the preset's speed) with measurement noise and a
-random load disturbance switched on, so the seed matters. Also: the batch CLI writes a
-bag that bag_tool reads like the graph's, with the same report.
+random load disturbance switched on, so the seed matters. So does the graph with the
+plant and the controller composed in one process (--compose). Also: the batch CLI writes
+a bag that bag_tool reads like the graph's, with the same report.
 
-The nine graph runs are independent: a module fixture starts them all in the background,
+The ten graph runs are independent: a module fixture starts them all in the background,
 two at a time in two ROS domains (support.DomainPool), as soon as the module's first test
 runs; each case waits for its own run only, and the batch tests run meanwhile."""
 
@@ -50,28 +51,30 @@ def params_files(tmp_path_factory):
     return files
 
 
-def graph_run(path, strategy, params, out, domain):
+def graph_run(path, strategy, params, out, domain, compose=False):
     return subprocess.run([str(SCRIPT), '--path', path, '--strategy', strategy, '--out',
-                           str(out), '--seed', str(SEED), '--params', str(params), '--quiet'],
+                           str(out), '--seed', str(SEED), '--params', str(params), '--quiet']
+                          + (['--compose'] if compose else []),
                           capture_output=True, text=True, timeout=300,
                           env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
 
 
 @pytest.fixture(scope='module', autouse=True)
 def graph_runs(request, params_files, tmp_path_factory, ros_domain_id, second_domain_id):
-    """{(path, strategy): Future of (bag directory, CompletedProcess)} of the graph run of
-    every case selected in this session (all nine, or those `-k` kept), started in the
-    test order, two at a time."""
-    selected = [(item.callspec.params['path'], item.callspec.params['strategy'])
+    """{(path, strategy, compose): Future of (bag directory, CompletedProcess)} of the graph
+    run of every case selected in this session (all ten, or those `-k` kept), started in
+    the test order, two at a time."""
+    selected = [(item.callspec.params['path'], item.callspec.params['strategy'],
+                 item.callspec.params.get('compose', False))
                 for item in request.session.items
                 if item.module is request.module and hasattr(item, 'callspec')
                 and 'path' in item.callspec.params]
     out = tmp_path_factory.mktemp('determinism_graph')
     pool = DomainPool([ros_domain_id, second_domain_id])
 
-    def run(path, strategy, domain):
-        bag = out / ('%s_%s' % (path, strategy))
-        return bag, graph_run(path, strategy, params_files[path], bag, domain)
+    def run(path, strategy, compose, domain):
+        bag = out / ('%s_%s%s' % (path, strategy, '_composed' if compose else ''))
+        return bag, graph_run(path, strategy, params_files[path], bag, domain, compose)
     runs = {case: pool.submit(run, *case) for case in selected}
     yield runs
     pool.close()
@@ -148,8 +151,26 @@ def test_batch_cli_rejects_a_bad_parameter_file_like_the_script(tmp_path):
 @pytest.mark.parametrize('path', PATHS)
 def test_graph_and_batch_give_the_same_tool_trajectory(path, strategy, params_files,
                                                        graph_runs, tmp_path):
+    bag, result = graph_runs[path, strategy, False].result(timeout=600)
+    assert_graph_equals_batch(path, strategy, params_files, bag, result, tmp_path)
+
+
+@pytest.mark.parametrize('compose', [True])
+@pytest.mark.parametrize('strategy', ['ff_ccc'])
+@pytest.mark.parametrize('path', ['spiral'])
+def test_composed_graph_and_batch_give_the_same_tool_trajectory(path, strategy, compose,
+                                                                params_files, graph_runs,
+                                                                tmp_path):
+    bag, result = graph_runs[path, strategy, compose].result(timeout=600)
+    assert_graph_equals_batch(path, strategy, params_files, bag, result, tmp_path)
+    logs = bag / 'logs'
+    assert not (logs / 'servo_plant.log').exists()
+    log = (logs / 'plant_and_controller.log').read_text()
+    assert '[servo_plant]: run complete' in log and '[contour_controller]: strategy' in log
+
+
+def assert_graph_equals_batch(path, strategy, params_files, bag, result, tmp_path):
     batch = batch_run(path, strategy, params_files[path], tmp_path / 'batch')
-    bag, result = graph_runs[path, strategy].result(timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     from ompr_experiments.bag_reader import read_run
     graph = read_run(str(bag))

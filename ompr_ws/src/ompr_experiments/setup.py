@@ -27,6 +27,7 @@ setup(
             'recorder = ompr_experiments.nodes.recorder:main',
             'bag_tool = ompr_experiments.cli.bag_tool:main',
             'batch = ompr_experiments.cli.batch:main',
+            'plant_and_controller = ompr_experiments.nodes.plant_and_controller:main',
         ],
     },
 )

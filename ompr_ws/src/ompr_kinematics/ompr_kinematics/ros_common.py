@@ -133,7 +133,8 @@ def spin_node(executor, node, done=None, timeout_sec=0.1):
             spin_once(timeout_sec=timeout_sec)
 
 
-def run_node(factory, name, args=None, config_errors=(), executor_kind=None):
+def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
+             companions=()):
     """main() of a node: init, construct, spin, clean shutdown; returns the exit status.
 
     - 0 on Ctrl-C / SIGTERM (no traceback), also when a signal came during construction;
@@ -142,35 +143,69 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None):
     - otherwise the node's `exit_code` attribute when it has one. A node with a `done`
       attribute is spun until `done` is true (then `deliver_pending()` is called if it
       has one), else until shutdown.
+
+    `companions`: (factory, name) of further nodes composed into the same process and
+    executor (ROS 2 composition: one DDS participant, so messages between them are
+    delivered in-process). The first node is the primary one: it decides when the process
+    ends and its exit status. If any callback raises, a primary with a `fail(code, text)`
+    method (the plant: brake, Fault) is told before the exception ends the process.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     rclpy.init(args=args)
+    nodes = []
     node = None
     code = 0
+    current = name
     try:
         node = factory()
+        nodes.append(node)
+        for companion, companion_name in companions:
+            current = companion_name
+            nodes.append(companion())
+        current = name
         executor = make_executor(kind=executor_kind)
-        executor.add_node(node)
-        if hasattr(node, 'done'):
-            spin_node(executor, node, lambda: node.done)
-            if node.done and hasattr(node, 'deliver_pending'):
-                node.deliver_pending()
-        else:
-            spin_node(executor, node)
+        for each in nodes:
+            executor.add_node(each)
+        try:
+            if hasattr(node, 'done'):
+                spin_node(executor, node, lambda: node.done)
+                if node.done and hasattr(node, 'deliver_pending'):
+                    node.deliver_pending()
+            else:
+                spin_node(executor, node)
+        except Exception as error:
+            if rclpy.ok():
+                _tell_primary(node, error)
+            raise
         code = getattr(node, 'exit_code', None) or 0
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except (ValueError,) + tuple(config_errors) as error:
         if rclpy.ok():
-            print('%s: error: %s' % (name, error), file=sys.stderr)
+            print('%s: error: %s' % (current, error), file=sys.stderr)
             code = 2
     except Exception:
         if rclpy.ok():
             raise
         code = 0          # a signal shut the context down while the node was being set up
     finally:
-        if node is not None:
-            node.destroy_node()
+        for each in reversed(nodes):
+            each.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _tell_primary(node, error):
+    """A callback raised: let a primary node with `fail` stop safely (brake, Fault) and
+    deliver that before the exception ends the process."""
+    if getattr(node, 'done', True) or not hasattr(node, 'fail'):
+        return
+    try:
+        node.fail('node_error', 'a callback in this process raised %s: %s'
+                  % (type(error).__name__, error))
+        if hasattr(node, 'deliver_pending'):
+            node.deliver_pending()
+    except Exception as second:          # the primary itself is broken: say so, go on
+        print('%s: error: could not stop safely after %s: %s'
+              % (node.get_name(), type(error).__name__, second), file=sys.stderr)
