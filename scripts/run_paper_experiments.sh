@@ -3,6 +3,7 @@
 # through the node graph with scripts/run_experiment.sh and recorded as an MCAP bag.
 #
 #   scripts/run_paper_experiments.sh [--out DIR] [--quick] [--rate HZ] [--seed N] [--domain ID]
+#                                    [--compose]
 #
 # Writes DIR/bags/<path>_<strategy>/ (one bag per run), DIR/results.json,
 # DIR/results.md (our figures beside the paper's) and DIR/figures/ (contour error per
@@ -12,11 +13,12 @@
 # ompr_ws/src/ompr_experiments/config/paper_experiments.yaml. The runs use a ROS domain of
 # their own (a free id, held with the tests' lock files /tmp/ompr_ros_domain_ID.lock, never
 # env.sh's shared default 77), so another graph on the machine cannot cross-talk with them;
-# --domain ID chooses one.
+# --domain ID chooses one. --compose: every run with the plant and the controller in one
+# process (run_experiment.sh --compose: the same bags and results, faster).
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN=
+OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN= COMPOSE=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --out) OUT="${2:?}"; shift 2 ;;
@@ -24,7 +26,8 @@ while [[ $# -gt 0 ]]; do
     --rate) RATE="${2:?}"; shift 2 ;;
     --seed) SEED="${2:?}"; shift 2 ;;
     --domain) DOMAIN="${2:?}"; shift 2 ;;
-    -h|--help) sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --compose) COMPOSE=(--compose); shift ;;
+    -h|--help) sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_paper_experiments: error: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -71,7 +74,7 @@ for run in "${RUNS[@]}"; do
   t0=$SECONDS
   if ! "$REPO/scripts/run_experiment.sh" --path "$path" --strategy "$strategy" \
         --out "$OUT/bags/${path}_${strategy}" --rate "$RATE" --seed "$SEED" \
-        --params "$params" --quiet >"$OUT/bags/${path}_${strategy}.log" 2>&1; then
+        --params "$params" --quiet "${COMPOSE[@]}" >"$OUT/bags/${path}_${strategy}.log" 2>&1; then
     echo "FAILED"
     cat "$OUT/bags/${path}_${strategy}.log" >&2
     exit 1

@@ -139,7 +139,8 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
 
     - 0 on Ctrl-C / SIGTERM (no traceback), also when a signal came during construction;
     - 2 when construction raises a ValueError or one of `config_errors` (message printed
-      as "<name>: error: ..."; UnknownParameterError is a ValueError);
+      as "<name>: error: ..."; UnknownParameterError is a ValueError); an exception
+      raised later, in a callback, ends the process with its traceback (exit 1);
     - otherwise the node's `exit_code` attribute when it has one. A node with a `done`
       attribute is spun until `done` is true (then `deliver_pending()` is called if it
       has one), else until shutdown.
@@ -154,16 +155,19 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
     from rclpy.executors import ExternalShutdownException
     rclpy.init(args=args)
     nodes = []
-    node = None
-    code = 0
-    current = name
     try:
-        node = factory()
-        nodes.append(node)
-        for companion, companion_name in companions:
-            current = companion_name
-            nodes.append(companion())
         current = name
+        try:
+            nodes.append(factory())
+            for companion, companion_name in companions:
+                current = companion_name
+                nodes.append(companion())
+        except (ValueError,) + tuple(config_errors) as error:
+            if not rclpy.ok():
+                return 0      # a signal shut the context down during construction
+            print('%s: error: %s' % (current, error), file=sys.stderr)
+            return 2
+        node = nodes[0]
         executor = make_executor(kind=executor_kind)
         for each in nodes:
             executor.add_node(each)
@@ -174,26 +178,23 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
                     node.deliver_pending()
             else:
                 spin_node(executor, node)
-        except Exception as error:
+        except ExternalShutdownException:
+            raise
+        except Exception as error:        # a callback raised: traceback, exit 1
             if rclpy.ok():
                 _tell_primary(node, error)
             raise
-        code = getattr(node, 'exit_code', None) or 0
+        return getattr(node, 'exit_code', None) or 0
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    except (ValueError,) + tuple(config_errors) as error:
-        if rclpy.ok():
-            print('%s: error: %s' % (current, error), file=sys.stderr)
-            code = 2
+        return 0
     except Exception:
         if rclpy.ok():
             raise
-        code = 0          # a signal shut the context down while the node was being set up
+        return 0          # a signal shut the context down while the node was being set up
     finally:
         for each in reversed(nodes):
             each.destroy_node()
         rclpy.try_shutdown()
-    return code
 
 
 def _tell_primary(node, error):
