@@ -6,6 +6,15 @@
   127.0.0.1. scripts/env.sh points FASTRTPS_DEFAULT_PROFILES_FILE here unless
   OMPR_ALLOW_NETWORK=1.
 
+  User data goes through shared memory between processes of this host (no default
+  unicast locator list: each transport announces its own, SHM and UDP 127.0.0.1, and
+  Fast DDS prefers SHM for a reader on the same host); discovery stays on UDP 127.0.0.1.
+  On 2026-12-17, in alternating runs with UDP for user data (docs/performance.md), the
+  lock-step graph ran 21 % faster composed and 11 % faster as separate processes, and
+  the plain ping-pong 4 % faster. Segments of 1 MiB (about 500 steps of one node's
+  messages; Docker's default /dev/shm of 64 MiB holds dozens) and port queues of 4096
+  messages (the recorder's port takes six per step; the default 512 is 85 steps).
+
   Socket buffers of 4 MiB and a writer heartbeat every 50 ms: at 1 kHz the recorder takes
   six messages a step on one socket, and the kernel's default receive buffer (208 KiB)
   holds about 35 steps. A recorder descheduled for longer overflowed it; the reliable
@@ -33,6 +42,8 @@
       <transport_descriptor>
         <transport_id>ompr_shm</transport_id>
         <type>SHM</type>
+        <segment_size>1048576</segment_size>
+        <port_queue_capacity>4096</port_queue_capacity>
       </transport_descriptor>
     </transport_descriptors>
 
@@ -43,13 +54,6 @@
           <transport_id>ompr_shm</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
-        <defaultUnicastLocatorList>
-          <locator>
-            <udpv4>
-              <address>127.0.0.1</address>
-            </udpv4>
-          </locator>
-        </defaultUnicastLocatorList>
         <builtin>
           <metatrafficUnicastLocatorList>
             <locator>
