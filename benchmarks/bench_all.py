@@ -125,6 +125,8 @@ def lockstep(work, seconds, pingpong_seconds, rounds):
                           sim_s_per_wall_s=round(median_run['rtf'], 3),
                           recorded_every_step=all(r['recorded_all'] for r in runs[name]),
                           recorder_lost=[r['recorder_lost'] for r in runs[name]],
+                          recorder_lost_topics=[r['recorder_lost_topics'] for r in runs[name]
+                                                if r['recorder_lost']],
                           recorded_joint_states=median_run['counts'].get('/joint_states'),
                           executor=os.environ.get('OMPR_EXECUTOR', 'events'),
                           load_average=bench_common.load_average())

@@ -60,10 +60,12 @@ def run_graph(path, strategy, duration, out_dir, params=None, executor=None, rat
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
     recorder_log = os.path.join(out_dir, 'logs', 'recorder.log')
-    lost = re.search(r'the bag lacks (\d+) message', open(recorder_log, encoding='utf-8').read()) \
+    lost = re.search(r'the bag lacks (\d+) message\(s\) the middleware lost \(([^)]*)\)',
+                     open(recorder_log, encoding='utf-8').read()) \
         if os.path.exists(recorder_log) else None
     return {'steps': steps, 'sim_s': sim, 'wall_s': wall, 'steps_hz': steps / wall,
             'recorder_lost': int(lost.group(1)) if lost else 0,
+            'recorder_lost_topics': lost.group(2) if lost else '',
             'rtf': sim / wall, 'log': log, 'counts': counts,
             'recorded_all': counts.get('/joint_states', 0) >= steps + 1 and
             counts.get('/ompr/servo_command', 0) >= steps}

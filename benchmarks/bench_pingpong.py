@@ -33,7 +33,7 @@ class Done(Exception):
 
 def _qos():
     from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
-    return QoSProfile(depth=100, history=QoSHistoryPolicy.KEEP_LAST,
+    return QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
                       reliability=QoSReliabilityPolicy.RELIABLE,
                       durability=QoSDurabilityPolicy.VOLATILE)
 

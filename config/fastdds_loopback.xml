@@ -11,9 +11,12 @@
   Fast DDS prefers SHM for a reader on the same host); discovery stays on UDP 127.0.0.1.
   On 2026-12-17, in alternating runs with UDP for user data (docs/performance.md), the
   lock-step graph ran 21 % faster composed and 11 % faster as separate processes, and
-  the plain ping-pong 4 % faster. Segments of 1 MiB (about 500 steps of one node's
-  messages; Docker's default /dev/shm of 64 MiB holds dozens) and port queues of 4096
-  messages (the recorder's port takes six per step; the default 512 is 85 steps).
+  the plain ping-pong 4 % faster. Segments of 4 MiB (about 2000 steps of one node's
+  messages, as the 4 MiB UDP socket buffers below; with 1 MiB the recorder lost 226
+  messages in one of five composed benchmark runs; a Docker container needs
+  `--shm-size` above its default 64 MiB for the graph's six participants and a test's)
+  and port queues of 4096 messages (the recorder's port takes six per step; the default
+  512 is 85 steps).
 
   Socket buffers of 4 MiB and a writer heartbeat every 50 ms: at 1 kHz the recorder takes
   six messages a step on one socket, and the kernel's default receive buffer (208 KiB)
@@ -42,7 +45,7 @@
       <transport_descriptor>
         <transport_id>ompr_shm</transport_id>
         <type>SHM</type>
-        <segment_size>1048576</segment_size>
+        <segment_size>4194304</segment_size>
         <port_queue_capacity>4096</port_queue_capacity>
       </transport_descriptor>
     </transport_descriptors>

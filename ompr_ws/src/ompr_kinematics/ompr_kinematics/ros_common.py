@@ -46,7 +46,11 @@ __all__ = ['LATCHED', 'STREAM', 'CLOCK_QOS', 'FAULT_QOS', 'DIAGNOSTICS_QOS',
 LATCHED = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
                      reliability=QoSReliabilityPolicy.RELIABLE,
                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-STREAM = QoSProfile(depth=100, history=QoSHistoryPolicy.KEEP_LAST,
+# The per-step streams: a reliable writer can only resend what its history still holds.
+# 1000 samples are 1 s at 1 kHz, 0.37 s at the 2700 steps/s of the composed lock-step
+# graph; with 100 (37 ms there, less than the 50 ms heartbeat of the loopback profile) a
+# recorder descheduled for a moment lost 226 messages in one of five benchmark runs.
+STREAM = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
                     reliability=QoSReliabilityPolicy.RELIABLE,
                     durability=QoSDurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
