@@ -27,6 +27,7 @@ import numpy as np
 import psutil
 import pytest
 import yaml
+from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
 from support import REPO, DomainPool
 
@@ -297,6 +298,14 @@ class Rogue:
         self.context.try_shutdown()
 
 
+# A rogue follows the plant's newest state: with the streams' 1000-sample depth, a rogue
+# slower than the graph (rclpy messages, SingleThreadedExecutor) worked through a backlog
+# and stamped its "ahead" messages behind the plant (fresh clone of 1c86e50: the plant
+# ignored 304 older NaN commands and rejected none).
+NEWEST = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
+                    reliability=QoSReliabilityPolicy.RELIABLE)
+
+
 def test_nan_joint_state_controller_rejects_logs_and_holds(tmp_path):
     from ompr_kinematics.ros_common import STREAM
     from sensor_msgs.msg import JointState
@@ -309,7 +318,7 @@ def test_nan_joint_state_controller_rejects_logs_and_holds(tmp_path):
     seen = []
     rogue.node.create_subscription(
         JointState, '/joint_states',
-        lambda m: seen.append(m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec), STREAM)
+        lambda m: seen.append(m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec), NEWEST)
     publisher = rogue.node.create_publisher(JointState, '/joint_states', STREAM)
     run = Run(tmp_path, '--path', 'arc', '--strategy', 'ff_ccc', '--out', bag,
               '--params', params)
@@ -373,7 +382,7 @@ def test_nan_servo_command_plant_rejects_logs_never_applies(tmp_path):
                 bad.step_index = index
                 publisher.publish(bad)
             sent.append(k)
-    rogue.node.create_subscription(JointState, '/joint_states', on_state, STREAM)
+    rogue.node.create_subscription(JointState, '/joint_states', on_state, NEWEST)
     run = Run(tmp_path, '--path', 'arc', '--strategy', 'pid', '--out', bag, '--params', params)
     try:
         assert rogue.spin_until(lambda: len(sent) > 150 or run.process.poll() is not None,
