@@ -7,12 +7,12 @@ tests/e2e/test_determinism.py (the same trajectory as the batch mode)."""
 
 import os
 import subprocess
-import sys
 import textwrap
 
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from support import run_python
 
 from ompr_kinematics.ros_common import FAULT_QOS
 from ompr_msgs.msg import Fault
@@ -73,10 +73,8 @@ def test_a_failing_callback_makes_the_plant_raise_its_fault_first(ros_context, s
     node.create_subscription(Fault, '/ompr/fault', faults.append, FAULT_QOS)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
-    domain = ros_context.get_domain_id()
-    process = subprocess.Popen([sys.executable, '-c', FAILING_PROCESS],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=_env(domain))
+    process = run_python(FAILING_PROCESS, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)             # the session's domain, as ros_context's
     try:
         assert spin_until(executor, lambda: any(f.code == 'node_error' for f in faults),
                           60.0), 'no node_error fault'
