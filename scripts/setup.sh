@@ -94,7 +94,7 @@ if [[ -n "${OMPR_FORCE_BUILD:-}" || ! -f "$WS/install/setup.bash" || \
   # numba compiles the plant's and the controller's kernels once and caches them next to
   # their sources: do it here rather than in the first experiment (about 30 s cold).
   step "compiling the hot-path kernels (numba cache)"
-  (cd "$REPO" && source scripts/env.sh && python -m ompr_sim_plant.warm_up) \
+  (cd "$REPO" && source scripts/env.sh && python -m ompr_experiments.warm_up) \
     > "$WS/warm_up.log" 2>&1 || { cat "$WS/warm_up.log" >&2; false; }
   # Bytecode of the packages next to their sources (git-ignored __pycache__): with
   # PYTHONDONTWRITEBYTECODE set, as on some machines, every node process would compile

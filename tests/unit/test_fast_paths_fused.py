@@ -14,7 +14,7 @@ from ompr_kinematics.core.jit import HAVE_JIT
 from ompr_kinematics.core.parallel import ForwardKinematicsError
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
-from ompr_sim_plant.core import plant as plant_module
+from ompr_sim_plant.core import _plant_kernels
 from ompr_sim_plant.core.plant import (MODE_HOLD, STATE_IMAGE, CommandError, PlantCommand,
                                        PlantOptions, PlantState, ServoPlant, state_image)
 
@@ -132,7 +132,7 @@ def test_other_arrays_are_converted_without_compiling_in_the_loop(model):
     plant = ServoPlant(model, PlantOptions(seed=1))
     separate = ServoPlant(model, PlantOptions(seed=1))
     separate._fused = False
-    signatures = len(plant_module._period_k.signatures)
+    signatures = len(_plant_kernels.period_kernel.signatures)
     assert signatures >= 1
     plant.reset(q0)
     separate.reset(q0)
@@ -144,7 +144,7 @@ def test_other_arrays_are_converted_without_compiling_in_the_loop(model):
         a, b = plant.step(command), separate.step(command)
         for name in STATE_FIELDS:
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-    assert len(plant_module._period_k.signatures) == signatures
+    assert len(_plant_kernels.period_kernel.signatures) == signatures
 
 
 @needs_jit

@@ -16,11 +16,10 @@ from ompr_kinematics.core import fast as fastkin
 from ompr_kinematics.core.jit import HAVE_JIT
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
-from ompr_sim_plant.core import plant as plant_module
-from ompr_sim_plant.core import servo_branch
+from ompr_sim_plant.core import _plant_kernels, _servo_kernels
 from ompr_sim_plant.core.plant import (MODE_HOLD, CommandError, PlantCommand, PlantOptions,
                                        PlantState, ServoPlant)
-from ompr_sim_plant.core.servo_branch import ServoBank, servo_constants
+from ompr_sim_plant.core.servo_bank import ServoBank
 
 STATE_FIELDS = ('position', 'velocity', 'true_position', 'true_velocity', 'effort', 'current',
                 'platform_position', 'platform_velocity', 'tool_position', 'tool_axis',
@@ -34,7 +33,7 @@ def model():
 
 @pytest.fixture(scope='module')
 def bank(model):
-    constants = tuple(servo_constants(p, p.axis) for p in model.servo)
+    constants = tuple(model.servo)
     b = ServoBank(constants, [250.0, 260.0, 270.0, 0.5, 0.5], [150.0] * 3 + [2.0] * 2, 2e-4,
                   coupled=range(3))
     b.set_friction([40.0] * 3 + [3.0] * 2, [1e-3] * 5)
@@ -300,8 +299,9 @@ def test_plant_copies_keep_their_arrays_in_the_arena(model):
 def test_plant_compiles_at_construction_not_in_the_loop(model):
     """Every kernel the step uses has its machine code after ServoPlant() (compiled or
     loaded from numba's cache in _warm_up); stepping adds no specialisation."""
-    kernels = [plant_module._command_k, plant_module._load_map_k, plant_module._output_k,
-               servo_branch._bank_period, fastkin.dynamics_kernel, fastkin.forward_tool_kernel]
+    kernels = [_plant_kernels.command_kernel, _plant_kernels.load_map_kernel,
+               _plant_kernels.output_kernel, _servo_kernels.bank_period,
+               fastkin.dynamics_kernel, fastkin.forward_tool_kernel]
     q0 = _start(model)
     plant = ServoPlant(model, PlantOptions(seed=1))
     counts = [len(k.signatures) for k in kernels]

@@ -12,9 +12,9 @@ import pytest
 from scipy import signal
 
 from ompr_kinematics.core.robot_model import load_robot
-from ompr_sim_plant.core.servo_branch import (MODE_LINEAR, ServoBank, ServoBranch,
-                                              closed_loop_tf, continuous_matrices,
-                                              discretise, discretise_foh, servo_constants)
+from ompr_kinematics.core.servo_model import (closed_loop_tf, continuous_matrices, discretise,
+                                              discretise_foh)
+from ompr_sim_plant.core.servo_bank import ServoBank, ServoBranch
 
 H = 1e-4                  # inner step (1 ms / 10)
 LEG_LOAD_MASS = 250.0     # kg, a typical leg-space M_q(i, i) of the default robot
@@ -26,7 +26,7 @@ def robot():
 
 
 def _axis(robot, name):
-    c = servo_constants(robot.servo_by_name(name), name)
+    c = robot.servo_by_name(name)
     load = LEG_LOAD_MASS if name.startswith('ups') else c.load_inertia
     return c, load, c.viscous_friction
 
@@ -106,7 +106,7 @@ def test_paper_eq36_signs_give_negative_dc_gain(robot):
 @pytest.mark.parametrize('axis', ['ups1', 'head_phi'])
 def test_state_space_poles_equal_transfer_function_poles(robot, axis):
     c, mass, viscous = _axis(robot, axis)
-    A, _ = continuous_matrices(c, mass, viscous, MODE_LINEAR)
+    A, _ = continuous_matrices(c, mass, viscous)
     _, den = closed_loop_tf(c, mass, viscous)
     assert np.allclose(np.sort_complex(np.linalg.eigvals(A)), np.sort_complex(np.roots(den)),
                        rtol=1e-7)
@@ -282,7 +282,7 @@ def test_brake_stops_under_the_current_limit(robot):
 
 def test_bank_equals_independent_branches(robot):
     """The vectorised bank steps each axis exactly as a branch alone."""
-    cs = [servo_constants(p, p.axis) for p in robot.servo]
+    cs = list(robot.servo)
     masses = [LEG_LOAD_MASS] * 3 + [c.load_inertia for c in cs[3:]]
     visc = [c.viscous_friction for c in cs]
     bank = ServoBank(cs, masses, visc, H)

@@ -20,7 +20,8 @@ from ompr_contour_ctrl.core.trajectories import build_trajectory
 from ompr_contour_ctrl.nodes import stability_report as cli
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
-from ompr_sim_plant.core.servo_branch import ServoBank, discretise, servo_constants
+from ompr_kinematics.core.servo_model import discretise
+from ompr_sim_plant.core.servo_bank import ServoBank
 
 T = 0.001
 LEG_LOAD = 250.0          # kg, a typical M_q(i, i)
@@ -121,7 +122,7 @@ def _cancel(tf, tol=1e-6):
 
 
 def _axis(model, name):
-    c = servo_constants(model.servo_by_name(name), name)
+    c = model.servo_by_name(name)
     return c, (LEG_LOAD if name.startswith('ups') else c.load_inertia), c.viscous_friction
 
 
@@ -214,7 +215,7 @@ def test_branch_discrete_model_is_the_plants(model):
 # -- the coupled leg plant and the loop maps ----------------------------------------------
 
 def test_leg_plant_uncoupled_equals_the_single_branches(model):
-    constants = [servo_constants(p, p.axis) for p in model.servo[:3]]
+    constants = list(model.servo[:3])
     masses = [250.0, 280.0, 300.0]
     A, B, C = st.leg_plant(constants, np.diag(masses))
     expected = np.concatenate([st.analyse_branch(c, m, c.viscous_friction, margins=False).poles
@@ -239,7 +240,7 @@ def test_leg_plant_matches_the_servo_plant_response(model, references):
     robot = OmprRobot(model)
     M, D, K = st.linearise_leg_dynamics(robot, ref.platform_position[:1], np.zeros((1, 3)),
                                         np.zeros((1, 3)))
-    constants = [servo_constants(p, p.axis).scaled(viscous_friction=0.0, coulomb_friction=0.0)
+    constants = [p.scaled(viscous_friction=0.0, coulomb_friction=0.0)
                  for p in model.servo[:3]]
     A, B, C = st.leg_plant(constants, M[0], D[0], K[0])
     Phi, Gamma = discretise(A, B, T)
@@ -418,7 +419,7 @@ def test_a_negative_damping_speed_loop_is_refused(model, config, references):
     with pytest.raises(st.StabilityError) as info:
         ContourController(bad, ref, config, 'pid', T)
     assert 'ups2' in str(info.value) and 'K_pv=-450' in str(info.value)
-    branch = st.analyse_branch(servo_constants(bad.servo[1], 'ups2'), LEG_LOAD, 150.0,
+    branch = st.analyse_branch(bad.servo[1], LEG_LOAD, 150.0,
                                margins=False)
     assert not branch.stable and branch.slowest_pole.real > 0
     bad_head = _robot_with(model, 'head_phi', K_p=-50.0)

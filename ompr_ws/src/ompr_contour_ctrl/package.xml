@@ -8,10 +8,12 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ompr_msgs</exec_depend>
   <exec_depend>ompr_kinematics</exec_depend>
-  <exec_depend>ompr_sim_plant</exec_depend>  <!-- servo_branch model for core/stability.py -->
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

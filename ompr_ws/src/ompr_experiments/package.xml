@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ompr_msgs</exec_depend>
   <exec_depend>ompr_kinematics</exec_depend>
   <exec_depend>ompr_contour_ctrl</exec_depend>
@@ -18,8 +19,11 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <!-- pip only, pinned in requirements/ (no rosdep key): mcap, mcap-ros2-support -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -42,11 +42,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_sim_plant.core.servo_branch import N_STATES, U_VFF, continuous_matrices, \
-    discretise, servo_constants
+from ompr_kinematics.core.servo_model import INPUT, N_STATES, continuous_matrices, discretise
 
-from .stability import N_LEGS, _signal, leg_plant, linearise_leg_dynamics, loop_model, \
-    sample_indices
+from .stability.loop import (N_LEGS, leg_plant, linearise_leg_dynamics, loop_model,
+                             sample_indices)
+from .stability.margins import scipy_signal
 from .trajectories.passes import pass_windows, septic
 
 __all__ = ['LearningConvergenceError', 'ConvergenceReport', 'check_convergence',
@@ -76,7 +76,7 @@ def q_filter(learning, period):
         raise LearningConvergenceError(
             'ilc.q_filter.cutoff %g Hz must be below the Nyquist frequency %g Hz of the '
             'control period %g s' % (learning.q_cutoff, nyquist, period))
-    return _signal().butter(learning.q_order, learning.q_cutoff / nyquist)
+    return scipy_signal().butter(learning.q_order, learning.q_cutoff / nyquist)
 
 
 def frequency_grid(period, points=800):
@@ -90,7 +90,7 @@ def frequency_grid(period, points=800):
 def q_response(learning, period, f):
     """|Q(e^{j 2 pi f T})| of the forward-backward filter (the Butterworth's |H|^2)."""
     b, a = q_filter(learning, period)
-    _, h = _signal().freqz(b, a, worN=2 * np.pi * np.asarray(f, float) * period)
+    _, h = scipy_signal().freqz(b, a, worN=2 * np.pi * np.asarray(f, float) * period)
     return np.abs(h) ** 2
 
 
@@ -109,7 +109,7 @@ def _velocity_inputs(constants):
     B = np.zeros((N_STATES * n, n))
     for a, c in enumerate(constants):
         _, Ba = continuous_matrices(c, 1.0, c.viscous_friction)
-        B[N_STATES * a:N_STATES * (a + 1), a] = Ba[:, U_VFF]
+        B[N_STATES * a:N_STATES * (a + 1), a] = Ba[:, INPUT.v_ff]
     return B
 
 
@@ -160,7 +160,7 @@ def convergence_spectrum(robot_model, config, strategy, reference, control_perio
     D = (z - 1.0 / z) / (2.0 * T) if learning.velocity_feedforward else np.zeros_like(z)
     idx = sample_indices(reference.sample_count, samples or learning.convergence_samples)
     models = loop_model(robot_model, config, strat, reference, T, idx, robot=robot)
-    constants = [servo_constants(p, p.axis) for p in robot_model.servo[:N_LEGS]]
+    constants = list(robot_model.servo[:N_LEGS])
     M, Dq, K = linearise_leg_dynamics(robot, reference.platform_position[idx],
                                       reference.velocity[idx, :N_LEGS],
                                       reference.acceleration[idx, :N_LEGS])
@@ -378,7 +378,7 @@ class IterativeLearning:
         learning = self.learning
         lead = min(learning.lead_steps, self.length - 1)
         shifted = np.concatenate([e[lead:], np.repeat(e[-1:], lead, axis=0)])
-        return _signal().filtfilt(self.b, self.a, applied + learning.learning_gain * shifted,
+        return scipy_signal().filtfilt(self.b, self.a, applied + learning.learning_gain * shifted,
                                   axis=0, padtype='even', padlen=self.padlen)
 
     def _build_table(self, k_now, delta):

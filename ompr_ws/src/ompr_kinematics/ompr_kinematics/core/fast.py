@@ -25,7 +25,8 @@ Kernels (module functions, for callers that fuse them into their own loop):
     step_tol, r2, J, g), leg_space_kernel(par, r2, r2dot, Mq, Cq, Gq, J, Jinv, work),
     tool_kernel(par, q, qdot, r2, g, S, w, R4, Sdot, wdot, omega),
     forward_tool_kernel(...) (the plant's end of period: forward kinematics, J, J^-1 and
-    the tool state in one call), dynamics_kernel(...) (the plant's start of period).
+    the tool state in one call), dynamics_kernel(...) (the plant's start of period),
+    inv3_kernel(m, out) (3x3 inverse by cofactors; its numpy twin inv3(m, out)).
 All vectors in the fixed frame O1 unless a name says world.
 """
 
@@ -40,7 +41,7 @@ from .parallel import ForwardKinematicsError
 
 __all__ = ['FastKinematics', 'ToolState', 'HAVE_JIT', 'geometry', 'forward_kinematics',
            'leg_space_kernel', 'tool_kernel', 'forward_tool_kernel', 'dynamics_kernel',
-           'GEOMETRY_SIZE', 'WORK_SIZE']
+           'inv3', 'inv3_kernel', 'GEOMETRY_SIZE', 'WORK_SIZE', 'PAR_SIZE']
 
 # ---------------------------------------------------------------- packed constants (par)
 P_U = 0            # fixed hinges U_i, rows (9)
@@ -133,10 +134,26 @@ def _add_matmul_tn(A, B, out):
             out[i, j] += A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
 
 
+def inv3(m, out):
+    """Inverse of a 3x3 matrix into `out` by cofactors (cheaper than numpy.linalg for one;
+    the numpy paths' twin of inv3_kernel, same floats). Raises LinAlgError when singular
+    or not finite; returns out."""
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    if det == 0.0 or not math.isfinite(det):
+        raise np.linalg.LinAlgError('singular 3x3 matrix')
+    r = 1.0 / det
+    out[0, 0], out[0, 1], out[0, 2] = A * r, (c * h - b * i) * r, (b * f - c * e) * r
+    out[1, 0], out[1, 1], out[1, 2] = B * r, (a * i - c * g) * r, (c * d - a * f) * r
+    out[2, 0], out[2, 1], out[2, 2] = C * r, (b * g - a * h) * r, (a * e - b * d) * r
+    return out
+
+
 @kernel
-def _inv3(m, out):
-    """Inverse of a 3x3 matrix into out by cofactors (the formula of
-    ompr_sim_plant.core.servo_branch.inv3). False when singular or not finite."""
+def inv3_kernel(m, out):
+    """inv3 in a kernel (same floats): the inverse of the 3x3 matrix m into out by
+    cofactors. False (out unchanged) when singular or not finite."""
     a, b, c = m[0, 0], m[0, 1], m[0, 2]
     d, e, f = m[1, 0], m[1, 1], m[1, 2]
     g, h, i = m[2, 0], m[2, 1], m[2, 2]
@@ -467,7 +484,7 @@ def leg_space_kernel(par, r2, r2dot, Mq, Cq, Gq, J, Jinv, w):
     writes J and J^-1. Returns False when J is singular."""
     geometry(par, r2[0], r2[1], r2[2], w[W_GEO:W_GEO + GEOMETRY_SIZE])
     J[:, :] = _mat(w, W_GEO + G_J)
-    if not _inv3(J, Jinv):
+    if not inv3_kernel(J, Jinv):
         return False
     _rates(par, r2dot, w)
     _task_terms(par, w)
@@ -594,7 +611,7 @@ def forward_tool_kernel(par, q, qdot, r2, r2dot, dt, tol, max_iterations, step_t
                                               step_tol, r2, J, g)
     if iterations < 0:
         return 1, -iterations, residual
-    if not _inv3(J, Jinv):
+    if not inv3_kernel(J, Jinv):
         return 2, iterations, residual
     if with_tool:
         tool_kernel(par, q, qdot, r2, g, S, wv, R4, Sdot, wdot, omega)

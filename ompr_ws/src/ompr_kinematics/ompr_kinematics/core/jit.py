@@ -12,13 +12,29 @@ are deterministic) when numba is importable and the environment does not set
 OMPR_DISABLE_JIT=1; otherwise `fn` is returned unchanged and runs as plain Python (same
 results, ~100x slower: the callers then prefer their numpy reference paths, see HAVE_JIT).
 
-A kernel only calls kernels of its own module: numba's cache checks the time stamp of the
-caller's source file only, so a kernel calling into another module would keep a stale
-copy of it after an edit there.
+numba's cache checks the time stamp of a kernel's own source file only, so a kernel that
+calls kernels (or reads constants) of another module would keep a stale copy of them after
+an edit there. Such a kernel closes over `source_stamp(those modules)`: numba hashes a
+kernel's closure values into its cache key, so an edit there compiles it again:
+
+    _STAMP = source_stamp(fast)
+
+    def _make_f(stamp):
+        @kernel
+        def f(...):
+            if len(stamp) == 0:          # never: uses the cell (the cache key)
+                return ...
+            ... fast.inv3_kernel(...) ...
+        return f
+
+    f = _make_f(_STAMP)
+
+Every kernel that calls such a kernel is made the same way (its cache holds a copy).
 
 `python_function(k)` gives the uncompiled function of a kernel (tests run both).
 """
 
+import hashlib
 import os
 
 try:                                            # numba is optional (requirements/python.txt)
@@ -30,7 +46,7 @@ except ImportError:                             # pragma: no cover - depends on 
 
 HAVE_JIT = _numba is not None
 
-__all__ = ['HAVE_JIT', 'kernel', 'python_function']
+__all__ = ['HAVE_JIT', 'kernel', 'python_function', 'source_stamp']
 
 
 def kernel(fn):
@@ -43,3 +59,13 @@ def kernel(fn):
 def python_function(k):
     """The plain Python function behind a kernel (itself when nothing was compiled)."""
     return getattr(k, 'py_func', k)
+
+
+def source_stamp(*modules) -> str:
+    """SHA-256 of the modules' source files: the closure value that makes numba compile a
+    kernel again when a module whose kernels it calls changes (module doc)."""
+    digest = hashlib.sha256()
+    for module in modules:
+        with open(module.__file__, 'rb') as f:
+            digest.update(f.read())
+    return digest.hexdigest()

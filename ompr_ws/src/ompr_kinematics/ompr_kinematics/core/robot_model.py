@@ -8,7 +8,8 @@ API (stable):
     AXIS_NAMES                                    re-exported from samples.py
     RobotModel: name, source, format_version, frames (Frames), parallel (ParallelGeometry),
         serial (SerialGeometry), limits (Limits), inertia (Inertia), servo (tuple of 5
-        LegServoParams / HeadServoParams in AXIS_NAMES order), servo_by_name(axis),
+        LegServoParams / HeadServoParams of servo_model.py, the one servo-axis model, in
+        AXIS_NAMES order), servo_by_name(axis),
         to_dict() (a deep copy of the parsed YAML, for recording runs)
 
 All arrays in the model are read-only numpy float arrays; units are SI (see the YAML).
@@ -27,6 +28,7 @@ import yaml
 
 from .samples import AXIS_NAMES
 from .package_files import package_config_file
+from .servo_model import HeadServoParams, LegServoParams, ServoAxisParams
 
 __all__ = ['AXIS_NAMES', 'LEG_AXES', 'HEAD_AXES', 'RobotConfigError', 'RobotModel', 'Frames',
            'ParallelGeometry', 'SerialGeometry', 'Limits', 'Inertia', 'RigidBodyInertia',
@@ -131,52 +133,13 @@ class Inertia:
     leg_rod: LegRodInertia
 
 
-_SERVO_COMMON = ('K_p', 'K_pv', 'tau_v', 'K_pl', 'tau_l', 'K_w', 'T_w', 'K_h', 'T_h', 'R', 'L',
-                 'K_T', 'K_e', 'J', 'B_1', 'efficiency', 'current_limit', 'voltage_limit',
-                 'coulomb_friction', 'viscous_friction')
-_SERVO_LEG_ONLY = ('screw_lead',)
-_SERVO_HEAD_ONLY = ('gear_ratio', 'load_inertia')
+# The servo keys of the YAML: the fields of the one servo-axis model (servo_model.py).
+_SERVO_COMMON = tuple(f.name for f in dataclasses.fields(ServoAxisParams) if f.name != 'axis')
+_SERVO_LEG_ONLY = tuple(f.name for f in dataclasses.fields(LegServoParams)
+                        if f.name not in _SERVO_COMMON + ('axis',))
+_SERVO_HEAD_ONLY = tuple(f.name for f in dataclasses.fields(HeadServoParams)
+                         if f.name not in _SERVO_COMMON + ('axis',))
 _SERVO_MAY_BE_ZERO = ('B_1', 'coulomb_friction', 'viscous_friction')
-
-
-@dataclass(frozen=True, eq=False)
-class ServoAxisParams:
-    """Servo constants of one axis (Fig. 8 / eq. 36), defaults merged with per_axis."""
-    axis: str
-    K_p: float
-    K_pv: float
-    tau_v: float
-    K_pl: float
-    tau_l: float
-    K_w: float
-    T_w: float
-    K_h: float
-    T_h: float
-    R: float
-    L: float
-    K_T: float
-    K_e: float
-    J: float
-    B_1: float
-    efficiency: float
-    current_limit: float
-    voltage_limit: float
-    coulomb_friction: float
-    viscous_friction: float
-
-    def as_dict(self):
-        return dataclasses.asdict(self)
-
-
-@dataclass(frozen=True, eq=False)
-class LegServoParams(ServoAxisParams):
-    screw_lead: float = 0.0    # m/rev
-
-
-@dataclass(frozen=True, eq=False)
-class HeadServoParams(ServoAxisParams):
-    gear_ratio: float = 0.0    # motor turns per head turn
-    load_inertia: float = 0.0  # kg m^2 about the head axis
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,10 +13,12 @@ the error tests use such runs).
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .servo_branch import (MODE_BOTH_LIMITS, MODE_CURRENT_LIMIT, MODE_LINEAR,
-                           MODE_VOLTAGE_LIMIT, N_INPUTS, N_MODES, N_STATES,
-                           continuous_matrices, output_rows)
-from .plant import N_AXES, N_LEGS, MODE_HOLD
+from ompr_kinematics.core.servo_model import (N_INPUTS, N_STATES, continuous_matrices,
+                                              output_rows)
+
+from .plant_io import MODE_HOLD, N_AXES, N_LEGS
+from .servo_bank import (MODE_BOTH_LIMITS, MODE_CURRENT_LIMIT, MODE_LINEAR,
+                         MODE_VOLTAGE_LIMIT, N_MODES)
 
 __all__ = ['ReferenceSolver']
 
@@ -35,9 +37,10 @@ class ReferenceSolver:
         self.method = method
         bank = plant.bank()
         self.n = N_AXES
-        self.mats = [[continuous_matrices(c, bank.load_mass[a], bank.load_viscous[a], m,
-                                          False) for m in range(N_MODES)]
-                     for a, c in enumerate(plant.constants)]
+        self.mats = [[continuous_matrices(c, bank.load_mass[a], bank.load_viscous[a],
+                                          current_limited=bool(m & MODE_CURRENT_LIMIT),
+                                          voltage_limited=bool(m & MODE_VOLTAGE_LIMIT))
+                      for m in range(N_MODES)] for a, c in enumerate(plant.constants)]
         self.out_rows = [output_rows(c, False) for c in plant.constants]
         self.D = bank.load_mass[:N_LEGS].copy()
         self.b = bank.axis_damping.copy()

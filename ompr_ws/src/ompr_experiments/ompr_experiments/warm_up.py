@@ -1,5 +1,5 @@
 """Compile (or load from numba's cache) the hot-path kernels of the plant and the
-controller by building one of each: `python -m ompr_sim_plant.warm_up`.
+controller by building one of each: `python -m ompr_experiments.warm_up`.
 
 scripts/setup.sh runs it after every colcon build, so that no node pays the first
 compilation (about 30 s) at start-up.
