@@ -26,7 +26,8 @@ Kernels (module functions, for callers that fuse them into their own loop):
     tool_kernel(par, q, qdot, r2, g, S, w, R4, Sdot, wdot, omega),
     forward_tool_kernel(...) (the plant's end of period: forward kinematics, J, J^-1 and
     the tool state in one call), dynamics_kernel(...) (the plant's start of period),
-    inv3_kernel(m, out) (3x3 inverse by cofactors; its numpy twin inv3(m, out)).
+    inv3_kernel(m, out) (3x3 inverse by cofactors; inv3(m, out) runs its formula as plain
+    Python for the numpy paths).
 All vectors in the fixed frame O1 unless a name says world.
 """
 
@@ -36,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import world_to_fixed_vector
-from .jit import HAVE_JIT, kernel
+from .jit import HAVE_JIT, kernel, python_function
 from .parallel import ForwardKinematicsError
 
 __all__ = ['FastKinematics', 'ToolState', 'HAVE_JIT', 'geometry', 'forward_kinematics',
@@ -134,29 +135,10 @@ def _add_matmul_tn(A, B, out):
             out[i, j] += A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
 
 
-def inv3(m, out):
-    """Inverse of a 3x3 matrix into `out` by cofactors (cheaper than numpy.linalg for one;
-    the numpy paths' twin of inv3_kernel, same floats). Raises LinAlgError when singular
-    or not finite; returns out."""
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
-    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
-    det = a * A + b * B + c * C
-    if det == 0.0 or not math.isfinite(det):
-        raise np.linalg.LinAlgError('singular 3x3 matrix')
-    r = 1.0 / det
-    out[0, 0], out[0, 1], out[0, 2] = A * r, (c * h - b * i) * r, (b * f - c * e) * r
-    out[1, 0], out[1, 1], out[1, 2] = B * r, (a * i - c * g) * r, (c * d - a * f) * r
-    out[2, 0], out[2, 1], out[2, 2] = C * r, (b * g - a * h) * r, (a * e - b * d) * r
-    return out
-
-
 @kernel
-def inv3_kernel(m, out):
-    """inv3 in a kernel (same floats): the inverse of the 3x3 matrix m into out by
-    cofactors. False (out unchanged) when singular or not finite."""
-    a, b, c = m[0, 0], m[0, 1], m[0, 2]
-    d, e, f = m[1, 0], m[1, 1], m[1, 2]
-    g, h, i = m[2, 0], m[2, 1], m[2, 2]
+def _inv3_entries(a, b, c, d, e, f, g, h, i, out):
+    """The inverse of [[a, b, c], [d, e, f], [g, h, i]] into out by cofactors (cheaper than
+    numpy.linalg for one); False (out unchanged) when singular or not finite."""
     A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
     det = a * A + b * B + c * C
     if det == 0.0 or not math.isfinite(det):
@@ -166,6 +148,25 @@ def inv3_kernel(m, out):
     out[1, 0], out[1, 1], out[1, 2] = B * r, (a * i - c * g) * r, (c * d - a * f) * r
     out[2, 0], out[2, 1], out[2, 2] = C * r, (b * g - a * h) * r, (a * e - b * d) * r
     return True
+
+
+@kernel
+def inv3_kernel(m, out):
+    """The inverse of the 3x3 matrix m into out (cofactors); False when singular."""
+    return _inv3_entries(m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2], m[2, 0],
+                         m[2, 1], m[2, 2], out)
+
+
+def inv3(m, out):
+    """inv3_kernel for the numpy paths: the same formula as plain Python on Python floats
+    (the same results whether or not numba is installed). Raises LinAlgError when m is
+    singular or not finite; returns out."""
+    if not _inv3_python(*m.ravel().tolist(), out):
+        raise np.linalg.LinAlgError('singular 3x3 matrix')
+    return out
+
+
+_inv3_python = python_function(_inv3_entries)
 
 
 @kernel

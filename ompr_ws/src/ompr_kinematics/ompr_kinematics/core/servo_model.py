@@ -181,6 +181,27 @@ def _speed_error_rows(c, brake):
     return ev_x, ev_u
 
 
+def _pi_stage(A, B, error_x, error_u, gain, tau, integrator, limited, limit_input,
+              feedforward=None):
+    """One PI stage of the cascade, gain (1 + 1 / (tau s)) on an error given as rows over x
+    and u: its output's rows (with the feedforward input added), and its integrator's
+    rows of A and B. Limited: the output is the saturated command `limit_input` and the
+    integrator is frozen (clamping anti-windup, assumption P4)."""
+    if limited:
+        out_x = np.zeros(N_STATES)
+        out_u = np.zeros(N_INPUTS)
+        out_u[limit_input] = 1.0
+        return out_x, out_u
+    out_x = gain * error_x
+    out_x[integrator] += 1.0
+    out_u = gain * error_u
+    if feedforward is not None:
+        out_u[feedforward] += 1.0
+    A[integrator] = gain / tau * error_x
+    B[integrator] = gain / tau * error_u
+    return out_x, out_u
+
+
 def continuous_matrices(c: ServoAxisParams, load_mass: float, load_viscous: float,
                         current_limited: bool = False, voltage_limited: bool = False,
                         brake: bool = False):
@@ -217,31 +238,12 @@ def continuous_matrices(c: ServoAxisParams, load_mass: float, load_viscous: floa
     if not mass > 0.0:
         raise ValueError('axis %r: total inertia must be positive, got %r' % (c.axis, mass))
     ev_x, ev_u = _speed_error_rows(c, brake)
-    if current_limited:
-        ic_x = np.zeros(N_STATES)
-        ic_u = np.zeros(N_INPUTS)
-        ic_u[INPUT.i_sat] = 1.0
-    else:
-        ic_x = c.K_pv * ev_x
-        ic_x[STATE.z_v] += 1.0
-        ic_u = c.K_pv * ev_u
-        ic_u[INPUT.i_ff] += 1.0
-        A[STATE.z_v] = c.K_pv / c.tau_v * ev_x
-        B[STATE.z_v] = c.K_pv / c.tau_v * ev_u
-    # e_i = i_c - i_f
-    ei_x = ic_x.copy()
+    ic_x, ic_u = _pi_stage(A, B, ev_x, ev_u, c.K_pv, c.tau_v, STATE.z_v, current_limited,
+                           INPUT.i_sat, feedforward=INPUT.i_ff)                 # i_c
+    ei_x = ic_x.copy()                                                        # e_i = i_c - i_f
     ei_x[STATE.i_f] -= 1.0
-    ei_u = ic_u
-    if voltage_limited:
-        up_x = np.zeros(N_STATES)
-        up_u = np.zeros(N_INPUTS)
-        up_u[INPUT.u_sat] = 1.0
-    else:
-        up_x = c.K_pl * ei_x
-        up_x[STATE.z_i] += 1.0
-        up_u = c.K_pl * ei_u
-        A[STATE.z_i] = c.K_pl / c.tau_l * ei_x
-        B[STATE.z_i] = c.K_pl / c.tau_l * ei_u
+    up_x, up_u = _pi_stage(A, B, ei_x, ic_u, c.K_pl, c.tau_l, STATE.z_i, voltage_limited,
+                           INPUT.u_sat)                                       # u_pwm
     # inverter
     A[STATE.u_a] = c.K_w / c.T_w * up_x
     A[STATE.u_a, STATE.u_a] -= 1.0 / c.T_w
@@ -331,10 +333,7 @@ def discretise_foh(A: np.ndarray, B: np.ndarray, h: float):
 
     Parameters
     ----------
-    A : (n, n) array, 1/s
-    B : (n, m) array
-    h : float
-        The step, s.
+    A, B, h : as discretise
 
     Returns
     -------
@@ -408,11 +407,7 @@ def block_transfer_functions(c: ServoAxisParams, load_mass: float,
 
     Parameters
     ----------
-    c : ServoAxisParams
-    load_mass : float
-        kg or kg*m^2, the load besides the reflected rotor.
-    load_viscous : float
-        N*s/m or N*m*s/rad, the viscous friction besides the motor's.
+    c, load_mass, load_viscous : as continuous_matrices
 
     Returns
     -------
@@ -443,11 +438,7 @@ def closed_loop_tf(c: ServoAxisParams, load_mass: float, load_viscous: float):
 
     Parameters
     ----------
-    c : ServoAxisParams
-    load_mass : float
-        kg or kg*m^2, the load besides the reflected rotor.
-    load_viscous : float
-        N*s/m or N*m*s/rad, the viscous friction besides the motor's.
+    c, load_mass, load_viscous : as continuous_matrices
 
     Returns
     -------

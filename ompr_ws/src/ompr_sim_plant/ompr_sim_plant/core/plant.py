@@ -36,8 +36,9 @@ driven by plant_fast.py; benchmarks/bench_hotpath.py). With the dynamics once pe
 no disturbance drawn per period (the paper's runs) the compiled period is one kernel call
 (period_kernel, ~15 us; the separate calls cost ~8 us more in dispatch and Python), bitwise
 equal to the separate kernels (tests/unit/test_fast_paths_fused.py). The paths agree to
-rounding (tests/unit/test_fast_paths_plant.py); each is deterministic. ServoPlant(..., fast=False) selects the numpy
-path; a custom `kinematics` object always runs on it.
+rounding (tests/unit/test_fast_paths_plant.py); each is deterministic.
+ServoPlant(..., fast=False) selects the numpy path; a custom `kinematics` object always runs
+on it.
 """
 
 import math
@@ -64,17 +65,14 @@ class _Kinematics:
     """The robot model calls the plant needs (ompr_kinematics API), in one place."""
 
     def __init__(self, robot):
-        from ompr_kinematics.core.parallel import ParallelModule
         from ompr_kinematics.core.dynamics import ParallelDynamics
+        from ompr_kinematics.core.parallel import ParallelModule
+        from ompr_kinematics.core.robot import OmprRobot
         self.robot = robot
         self.parallel = ParallelModule(robot)
         self.dynamics = ParallelDynamics(robot, self.parallel)
         self.home_r2 = np.array(self.parallel.home_r2, dtype=float)
-        try:
-            from ompr_kinematics.core.robot import OmprRobot
-            self.machine = OmprRobot(robot)
-        except ImportError:        # robot.py not there yet: no tool pose
-            self.machine = None
+        self.machine = OmprRobot(robot)
 
     def forward(self, legs, r2_guess):
         return self.parallel.forward(legs, r2_guess)
@@ -87,8 +85,6 @@ class _Kinematics:
 
     def tool(self, q, qdot, r2, state):
         """Fill the tool pose and velocity of `state` (world frame) from the true q, qdot."""
-        if self.machine is None:
-            return
         pose = self.machine.forward(q, r2_guess=r2)
         state.tool_position[:] = pose.position
         state.tool_axis[:] = pose.normal
@@ -254,10 +250,23 @@ class ServoPlant(CompiledStep):
         v['refl_inertia'][:] = self.reflected_inertia
         v['axis_mass'][:] = bank.axis_mass
 
-    def reset(self, q0, qdot0=None):
-        """Start at q0 (5,) with velocity qdot0 (default: at rest), every drive in its steady
-        state against the load there (gravity at rest). Resets time, step index, brake and
-        the random streams (a reset plant repeats itself)."""
+    def reset(self, q0, qdot0=None) -> PlantState:
+        """Start at q0 with velocity qdot0, every drive in its steady state against the load
+        there (gravity at rest). Resets time, step index, brake and the random streams (a
+        reset plant repeats itself).
+
+        Parameters
+        ----------
+        q0 : (5,) array, m and rad, AXIS_NAMES order
+            Leg lengths l1..l3 and head angles.
+        qdot0 : (5,) array, m/s and rad/s, optional
+            Default: at rest.
+
+        Returns
+        -------
+        PlantState
+            The state at time 0 (a copy).
+        """
         q0 = np.array(np.broadcast_to(np.asarray(q0, float), (N_AXES,)))
         qdot0 = np.zeros(N_AXES) if qdot0 is None else np.array(
             np.broadcast_to(np.asarray(qdot0, float), (N_AXES,)))
@@ -399,12 +408,28 @@ class ServoPlant(CompiledStep):
         """Raise CommandError unless the command has 5 finite values in each field."""
         self._load_command(command)
 
-    def step(self, command=None, out=None):
+    def step(self, command: PlantCommand = None, out: PlantState = None) -> PlantState:
         """Apply `command` over [kT, (k+1)T) and return the state at (k+1)T.
 
-        command None (or mode HOLD, or a latched brake) brakes for this period. `out`: a
-        PlantState to fill in place (no allocation); otherwise a new one is returned.
-        Raises CommandError (and changes nothing) for a bad command.
+        Parameters
+        ----------
+        command : PlantCommand, optional
+            The five axes' position reference + compensation (m, rad), speed feedforward
+            (m/s, rad/s) and torque feedforward (N, N*m). None (or mode HOLD, or a latched
+            brake) brakes for this period.
+        out : PlantState, optional
+            A state to fill in place (no allocation); otherwise a new one is returned.
+
+        Returns
+        -------
+        PlantState
+            Measured and true joints, efforts, currents, platform and the true tool pose
+            and velocity (world frame) at (k+1)T.
+
+        Raises
+        ------
+        CommandError
+            A bad command (nothing changes).
         """
         if not self.is_reset:
             raise RuntimeError('ServoPlant.step before reset()')
@@ -523,9 +548,9 @@ class ServoPlant(CompiledStep):
             self.kin.tool(bank.q, bank.v, self._r2, s)
 
     # ------------------------------------------------------------------ conveniences
-    def brake_to_rest(self, max_time=2.0, velocity_tolerance=1e-6):
-        """Latch the brake and step until every axis is at rest (or max_time); returns the
-        list of states."""
+    def brake_to_rest(self, max_time: float = 2.0, velocity_tolerance: float = 1e-6) -> list:
+        """Latch the brake and step until every axis is slower than velocity_tolerance
+        (m/s, rad/s) or max_time (s) has passed; returns the list of states."""
         self.brake()
         states = []
         steps = int(math.ceil(max_time / self.T))

@@ -273,7 +273,9 @@ class ServoBank:
         return self.x.reshape(N_STATES, self.n).T.copy()
 
     def reset_at_rest(self, q, load_force=0.0, v=0.0, i_ff=0.0):
-        """Every axis in its steady state at q (velocity v) against load_force."""
+        """Every axis in its steady state (servo_model.equilibrium_state) at q (m, rad),
+        moving at v (m/s, rad/s) against load_force (N, N*m) with the current feedforward
+        i_ff (A); scalars or (n,) arrays. The inputs hold r = q, v_ff = v, i_ff."""
         q = np.broadcast_to(np.asarray(q, dtype=float), (self.n,))
         load_force = np.broadcast_to(np.asarray(load_force, dtype=float), (self.n,))
         v = np.broadcast_to(np.asarray(v, dtype=float), (self.n,))
@@ -293,6 +295,8 @@ class ServoBank:
         self.saturation_count[:] = 0
 
     def set_command(self, r, v_ff, i_ff):
+        """The position reference r (m, rad), speed feedforward v_ff (m/s, rad/s) and
+        current feedforward i_ff (A) of every axis, held until the next command."""
         self.r[:] = r
         self.v_ff[:] = v_ff
         self.i_ff[:] = i_ff
@@ -518,6 +522,16 @@ class ServoBranch:
     `step(r, v_ff=0, F_ff=0, F_ext=0, steps=1)` advances `steps` inner steps of length h with
     the inputs held; F_ff is the force/torque feedforward (N, N*m), converted to the current
     feedforward by the drive's force constant eta n K_T.
+
+    Parameters
+    ----------
+    constants : ServoAxisParams
+    h : float
+        The inner step, s.
+    load_mass : float, optional
+        kg or kg*m^2 besides the rotor (default: the axis's load_inertia).
+    load_viscous : float, optional
+        N*s/m or N*m*s/rad besides the motor's (default: its viscous_friction).
     """
 
     def __init__(self, constants, h, load_mass=None, load_viscous=None):
@@ -532,11 +546,14 @@ class ServoBranch:
         self.time = 0.0
 
     def reset(self, q0=0.0, load_force=0.0):
+        """At rest at q0 (m, rad) against load_force (N, N*m), position loop closed."""
         self.bank.reset_at_rest(q0, load_force)
         self.bank.brake = False
         self.time = 0.0
 
     def step(self, r, v_ff=0.0, F_ff=0.0, F_ext=0.0, steps=1):
+        """`steps` inner steps with the position reference r (m, rad), speed feedforward
+        v_ff, force feedforward F_ff and load force F_ext (N, N*m) held; returns (q, v)."""
         bank = self.bank
         bank.r[0] = r
         bank.v_ff[0] = v_ff
@@ -548,6 +565,7 @@ class ServoBranch:
         return float(bank.q[0]), float(bank.v[0])
 
     def brake(self, on=True):
+        """Speed control to zero under the current limit (feedforwards off), or back."""
         self.bank.brake = bool(on)
         if on:
             self.bank.r[0] = 0.0

@@ -29,6 +29,11 @@ every single branch and the sampled closed loop; an unstable gain set raises Sta
 Frames and units: leg space in m (legs l1..l3), task errors in the world frame (m) and in
 the Frenet frame (t, n, b) of the reference sample; frequencies in rad/s; margins as plain
 ratios (gain), degrees (phase) and seconds (delay).
+
+Modules: branch.py (the single branch), loop.py (the cross-coupled loop linearised at a
+sample: LoopModel), margins.py (SISO margins, gain sweep, characteristic loci, Lyapunov),
+check.py (analyse_sample, analyse_strategy, check_gains, stability_report). This package
+exports their public names.
 """
 
 from .branch import BranchAnalysis, analyse_branch, branch_loops

@@ -27,7 +27,7 @@ __all__ = ['branch_loops', 'BranchAnalysis', 'analyse_branch']
 # Single branch (eq. 36, Fig. 8)
 # ------------------------------------------------------------------------------------------
 
-def branch_loops(c, load_mass, load_viscous):
+def branch_loops(c: ServoAxisParams, load_mass: float, load_viscous: float) -> dict:
     """Open-loop state spaces (A, B, C) of the three loops of one axis, each broken at its
     comparison point with the outer loops open (the plant's continuous_matrices, edited):
 
@@ -35,6 +35,15 @@ def branch_loops(c, load_mass, load_viscous):
     speed:    v / e_v with the speed feedback removed as well (v_c - v -> e_v);
     current:  i_f / e_i with the current feedback removed too, the speed PI input at zero.
     Every loop is negative feedback: closing it gives back the axis model.
+
+    Parameters
+    ----------
+    c, load_mass, load_viscous : as servo_model.continuous_matrices
+
+    Returns
+    -------
+    dict
+        'current', 'speed', 'position' -> (A (7, 7), B (7, 1), C (1, 7)).
     """
     A_pos, B = continuous_matrices(c, load_mass, load_viscous, brake=True)   # K_p = 0
     b_vff = B[:, INPUT.v_ff]
@@ -110,8 +119,28 @@ def _eig_mismatch(a, b):
     return float(cost[rows, cols].max())
 
 
-def analyse_branch(c, load_mass, load_viscous, inner_step=2e-4, margins=True):
-    """Single-branch analysis of one axis (ServoConstants c) with a rigid load."""
+def analyse_branch(c: ServoAxisParams, load_mass: float, load_viscous: float,
+                   inner_step: float = 2e-4, margins: bool = True) -> BranchAnalysis:
+    """Single-branch analysis of one axis with a rigid load (eq. 36, Fig. 8).
+
+    The closed-loop poles of continuous_matrices (cross-checked with the roots of its
+    transfer function), the margins of the three loops of branch_loops (continuous,
+    1e-2 .. 1e6 rad/s), the exact discrete model over the inner step h (eig(Phi_h) against
+    exp(p h)) and the margins of its ZOH position loop.
+
+    Parameters
+    ----------
+    c, load_mass, load_viscous : as servo_model.continuous_matrices
+        (a leg's load_mass: M_q(i, i)).
+    inner_step : float, s
+        h of the plant's exact discretisation.
+    margins : bool
+        Compute the loop margins (the slow part).
+
+    Returns
+    -------
+    BranchAnalysis
+    """
     A, B = continuous_matrices(c, load_mass, load_viscous)
     poles = np.linalg.eigvals(A)
     c_out = np.zeros((1, N_STATES))

@@ -15,7 +15,7 @@ from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.servo_model import continuous_matrices
 
 from .branch import analyse_branch
-from .loop import N_LEGS, loop_model, sample_indices
+from .loop import N_LEGS, LoopModel, loop_model, sample_indices
 from .margins import (STABLE_TOL, LyapunovResult, Margins, complex_list, gain_sweep,
                       json_number, loci_margins, lyapunov)
 
@@ -78,8 +78,25 @@ class SampleAnalysis:
         return d
 
 
-def analyse_sample(model, margins=True, lyapunov_check=True):
-    """SampleAnalysis of one LoopModel."""
+def analyse_sample(model: LoopModel, margins: bool = True,
+                   lyapunov_check: bool = True) -> SampleAnalysis:
+    """The verdict on the sampled closed loop at one reference sample.
+
+    Eigenvalues and spectral radius of A_cl (stable below 1 - STABLE_TOL), the continuous
+    counterpart's largest real part; with cross-coupling and `margins`, the compensation
+    gain sweep, the characteristic loci margins and the disk margins from the minimum
+    return difference alpha (gain [1/(1+alpha), 1/(1-alpha)], phase 2 asin(alpha/2));
+    with `lyapunov_check`, eq. (54) for both closed loops.
+
+    Parameters
+    ----------
+    model : LoopModel
+    margins, lyapunov_check : bool
+
+    Returns
+    -------
+    SampleAnalysis
+    """
     Acl = model.closed_loop_discrete()
     eig = np.linalg.eigvals(Acl)
     rho = float(np.max(np.abs(eig)))
@@ -181,10 +198,12 @@ def _gains_dict(strat):
     return d
 
 
-def analyse_strategy(robot_model, config, strategy, reference, control_period, samples=25,
-                     margins=True, lyapunov_check=True, robot=None, delay=0,
-                     operating_error=None, indices=None):
-    """StrategyAnalysis of one strategy at `samples` evenly spread reference samples."""
+def analyse_strategy(robot_model, config, strategy: str, reference, control_period: float,
+                     samples: int = 25, margins: bool = True, lyapunov_check: bool = True,
+                     robot: OmprRobot = None, delay: int = 0, operating_error=None,
+                     indices=None) -> StrategyAnalysis:
+    """analyse_sample of one strategy at `samples` evenly spread reference samples (or at
+    `indices`); arguments as loop_model's. Returns a StrategyAnalysis."""
     strat = config.strategy(strategy)
     idx = sample_indices(reference.sample_count, samples) if indices is None else indices
     models = loop_model(robot_model, config, strat, reference, control_period, idx,
@@ -212,13 +231,35 @@ def _branch_loads(robot_model, reference, robot):
     return constants, loads
 
 
-def check_gains(robot_model, config, strategy, reference, control_period, samples=5,
-                robot=None):
+def check_gains(robot_model, config, strategy: str, reference, control_period: float,
+                samples: int = 5, robot: OmprRobot = None) -> float:
     """Refuse an unstable gain set (StabilityError, a ValueError) before a run starts.
 
     Checks every axis's single branch (continuous closed-loop poles, Re < 0) and the
     sampled cross-coupled loop of the legs at `samples` evenly spread reference samples
-    (spectral radius < 1). Returns the largest spectral radius found."""
+    (spectral radius < 1, assumption S8).
+
+    Parameters
+    ----------
+    robot_model : RobotModel
+    config : ControllerConfig
+    strategy : str
+    reference : JointSamples
+        The joint reference with its task reference.
+    control_period : float, s
+    samples : int
+    robot : OmprRobot, optional
+
+    Returns
+    -------
+    float
+        The largest spectral radius found.
+
+    Raises
+    ------
+    StabilityError
+        Naming the strategy, the gain set, the sample and the eigenvalue.
+    """
     robot = robot or OmprRobot(robot_model)
     strat = config.strategy(strategy)
     gain_set = _gain_set(config, strat.name)
@@ -269,10 +310,12 @@ def _fmt_gains(strat):
         g.kp, g.ki, g.kd, g.derivative_filter_time)
 
 
-def stability_report(robot_model, config, reference, control_period, strategies=None,
-                     samples=25, inner_steps=5, margins=True, delay=0):
-    """The whole report as a plain dict: single branches, then each strategy along the
-    reference (JSON-friendly except for the `objects` entry)."""
+def stability_report(robot_model, config, reference, control_period: float,
+                     strategies=None, samples: int = 25, inner_steps: int = 5,
+                     margins: bool = True, delay: int = 0) -> dict:
+    """The whole report as a plain dict: single branches (analyse_branch at the inner step
+    T / inner_steps), then each strategy along the reference (analyse_strategy);
+    JSON-friendly except for the `objects` entry (the analysis objects)."""
     robot = OmprRobot(robot_model)
     constants, loads = _branch_loads(robot_model, reference, robot)
     h = control_period / inner_steps

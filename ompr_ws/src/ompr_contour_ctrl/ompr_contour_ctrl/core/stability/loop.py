@@ -35,12 +35,27 @@ _FD_VELOCITY = 1e-4         # m/s, central-difference step of the dynamics in Ld
 # The three coupled leg loops, linearised along the reference (eq. 25)
 # ------------------------------------------------------------------------------------------
 
-def linearise_leg_dynamics(robot, r2, leg_velocity, leg_acceleration):
+def linearise_leg_dynamics(robot: OmprRobot, r2: np.ndarray, leg_velocity: np.ndarray,
+                           leg_acceleration: np.ndarray):
     """Leg-space dynamics of eq. (25) linearised at reference samples.
 
-    tau(L, Ldot, Lddot) = M_q Lddot + C_q Ldot + G_q with r2 = r2(L), r2dot = J^-1 Ldot.
-    Returns (M (S,3,3), D (S,3,3), K (S,3,3)): M_q, D = dtau/dLdot, K = dtau/dL, by central
-    differences (r2 steps mapped by J^-1: dL = J dr2), vectorised over the S samples.
+    tau(L, Ldot, Lddot) = M_q Lddot + C_q Ldot + G_q with r2 = r2(L), r2dot = J^-1 Ldot;
+    D = dtau/dLdot and K = dtau/dL by central differences (r2 steps mapped by J^-1:
+    dL = J dr2), vectorised over the S samples.
+
+    Parameters
+    ----------
+    robot : OmprRobot
+        Its parallel module and dynamics (ompr_kinematics).
+    r2 : (S, 3) array, m, fixed frame O1
+        The platform position O2 at each sample.
+    leg_velocity, leg_acceleration : (S, 3) arrays, m/s and m/s^2
+        Ldot and Lddot of the three legs.
+
+    Returns
+    -------
+    M, D, K : (S, 3, 3) arrays
+        M_q (kg), dtau/dLdot (N s/m), dtau/dL (N/m).
     """
     r2 = np.atleast_2d(np.asarray(r2, float))
     v = np.atleast_2d(np.asarray(leg_velocity, float))
@@ -72,7 +87,8 @@ def linearise_leg_dynamics(robot, r2, leg_velocity, leg_acceleration):
     return M, D, K
 
 
-def leg_plant(constants, mass_matrix, damping_matrix=None, stiffness_matrix=None):
+def leg_plant(constants, mass_matrix: np.ndarray, damping_matrix: np.ndarray = None,
+              stiffness_matrix: np.ndarray = None):
     """Continuous state space of the three leg servo loops coupled through the leg dynamics.
 
     Each axis is the plant's Fig. 8 cascade (continuous_matrices, axis-major state order:
@@ -80,7 +96,23 @@ def leg_plant(constants, mass_matrix, damping_matrix=None, stiffness_matrix=None
         (M_q + R) Lddot = K_F i - b Ldot - D dLdot - K dL
     (R = diag(eta J n^2), b = eta B_1 n^2 + viscous friction, K_F = eta n K_T; D, K the
     linearised dtau/dLdot, dtau/dL; Coulomb friction left out, S4).
-    Returns (A (21,21), B (21,3) position-reference inputs, C (3,21) leg positions).
+
+    Parameters
+    ----------
+    constants : sequence of 3 ServoAxisParams
+        The legs' drives.
+    mass_matrix : (3, 3) array, kg
+        M_q at the sample.
+    damping_matrix, stiffness_matrix : (3, 3) arrays, optional
+        D (N s/m) and K (N/m) of linearise_leg_dynamics (default zero).
+
+    Returns
+    -------
+    A : (21, 21) array, 1/s
+    B : (21, 3) array
+        From the position-loop inputs r (m).
+    C : (3, 21) array
+        To the leg positions (m).
     """
     n = N_LEGS
     ns = N_STATES * n
@@ -120,7 +152,7 @@ def leg_plant(constants, mass_matrix, damping_matrix=None, stiffness_matrix=None
 # G_c and the contour error map
 # ------------------------------------------------------------------------------------------
 
-def cross_coupling_state_space(controller, discrete=True, components=(0, 1, 2)):
+def cross_coupling_state_space(controller, discrete: bool = True, components=(0, 1, 2)):
     """G_c of cross_coupling.py as a state space over the 3 Frenet components (no clamp).
 
     `components`: the Frenet components the linearised loop drives; the others get no
@@ -134,7 +166,20 @@ def cross_coupling_state_space(controller, discrete=True, components=(0, 1, 2)):
         eps_c = kp e + i+ + d+ = (kp + ki T + g) e + i + a d - g e_prev,
         a = tf / (tf + T), g = kd / (tf + T).
     Continuous: kp + ki / s + kd s / (tf s + 1) (tf = 0 with kd != 0 uses tf = T).
-    Returns (Ac, Bc, Cc, Dc) with Bc (nc,3), Cc (3,nc), Dc (3,3).
+
+    Parameters
+    ----------
+    controller : CrossCouplingController
+        Its gains kp, ki, kd (3,), derivative filter time tf (s) and period T (s).
+    discrete : bool
+        The discrete update at T (True) or the continuous PID.
+    components : tuple of int
+        The Frenet components (0 t, 1 n, 2 b) the loop drives.
+
+    Returns
+    -------
+    Ac, Bc, Cc, Dc : arrays (nc, nc), (nc, 3), (3, nc), (3, 3)
+        From the contour error eps (m, Frenet frame) to the compensation eps_c (m).
     """
     kp, ki, kd = controller.kp, controller.ki, controller.kd
     T, tf = controller.period, controller.tf
@@ -176,10 +221,26 @@ def cross_coupling_state_space(controller, discrete=True, components=(0, 1, 2)):
     return Ac, Bc, Cc, Dc
 
 
-def error_map_jacobian(estimator, curvature_radius, operating_error=None):
+def error_map_jacobian(estimator: str, curvature_radius: float,
+                       operating_error: np.ndarray = None) -> np.ndarray:
     """d eps / d E_F (3x3) of the contour error estimator (eqs. 35/39) at a Frenet
     deviation E_F (default zero), by central differences of the controller's own function.
-    At zero error both estimators give diag(0, -1, -1) for any rho (S3)."""
+    At zero error both estimators give diag(0, -1, -1) for any rho (S3).
+
+    Parameters
+    ----------
+    estimator : str
+        'osculating_circle' (eq. 35) or 'tangential'.
+    curvature_radius : float, m
+        rho of the reference sample.
+    operating_error : (3,) array, m, Frenet frame, optional
+        The deviation E_F to linearise at.
+
+    Returns
+    -------
+    (3, 3) array
+        d eps / d E_F (dimensionless).
+    """
     e0 = np.zeros(3) if operating_error is None else np.asarray(operating_error, float)
     out = np.zeros((3, 3))
     for j in range(3):
@@ -312,15 +373,43 @@ def _error_jacobians(robot, config, q):
     return robot.paper_error_jacobian(q, world=True)
 
 
-def sample_indices(count, samples):
+def sample_indices(count: int, samples: int) -> np.ndarray:
     """`samples` indices spread evenly over a reference of `count` samples (ends included)."""
     samples = max(1, min(int(samples), count))
     return np.unique(np.round(np.linspace(0, count - 1, samples)).astype(int))
 
 
-def loop_model(robot_model, config, strategy, reference, control_period, indices,
-               robot=None, delay=0, operating_error=None):
-    """LoopModel at each reference sample index (list)."""
+def loop_model(robot_model, config, strategy, reference, control_period: float, indices,
+               robot: OmprRobot = None, delay: int = 0, operating_error=None) -> list:
+    """The linearised Fig. 7 loop (LoopModel) at each of the given reference samples.
+
+    The legs of linearise_leg_dynamics and leg_plant, discretised over T with the command
+    held (ZOH, S2); with cross-coupling the error map Ke = Keps R_F^T J_e^-1 (eqs. 37-39)
+    and the compensation map Mx = J_e R_F (eqs. 42-44), G_c discrete and continuous.
+
+    Parameters
+    ----------
+    robot_model : RobotModel
+    config : ControllerConfig
+        The gains file (estimator, error point, strategies).
+    strategy : str or strategy config
+        The strategy name (pid, ccc, ff_ccc, ff_ccc_ilc) or its config.
+    reference : JointSamples
+        The joint reference with its task reference (Frenet frames).
+    control_period : float, s
+    indices : sequence of int
+        The reference samples.
+    robot : OmprRobot, optional
+        Reused when given.
+    delay : int
+        Whole control periods between measurement and command (0: lock-step).
+    operating_error : (3,) array, m, Frenet frame, optional
+        The deviation the estimator is linearised at (default zero).
+
+    Returns
+    -------
+    list of LoopModel
+    """
     robot = robot or OmprRobot(robot_model)
     strat = config.strategy(strategy) if isinstance(strategy, str) else strategy
     idx = np.asarray(indices, dtype=int)

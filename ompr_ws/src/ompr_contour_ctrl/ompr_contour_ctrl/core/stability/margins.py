@@ -68,9 +68,24 @@ def _wrap_deg(angle_deg):
     return (angle_deg + 180.0) % 360.0 - 180.0
 
 
-def siso_margins(response, w_min, w_max, points=3000):
-    """Margins of a SISO loop from its frequency response `response(w) -> L(jw)` (array in,
-    array out) on [w_min, w_max] rad/s (log grid, crossings refined with brentq)."""
+def siso_margins(response, w_min: float, w_max: float, points: int = 3000) -> Margins:
+    """Margins of a SISO loop from its frequency response on [w_min, w_max] rad/s.
+
+    Gain crossovers |L| = 1 and phase crossovers arg L = -180 deg on a log grid, each
+    refined with brentq.
+
+    Parameters
+    ----------
+    response : callable
+        w (array, rad/s) -> L(jw) (complex array), negative-feedback convention.
+    w_min, w_max : float, rad/s
+    points : int
+        Grid points.
+
+    Returns
+    -------
+    Margins
+    """
     w = np.logspace(math.log10(w_min), math.log10(w_max), points)
     L = response(w)
     mag = np.abs(L)
@@ -115,7 +130,8 @@ def siso_margins(response, w_min, w_max, points=3000):
     return out
 
 
-def ss_response(A, B, C, D=0.0, dt=None):
+def ss_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float = 0.0,
+                dt: Optional[float] = None):
     """w -> C (sI - A)^-1 B + D of a SISO state space, s = jw (or z = e^{jw dt}), by direct
     complex solves (scipy.signal.freqresp goes through zeros/poles, which loses accuracy
     on these stiff cascades; the test suite compares both)."""
@@ -165,8 +181,22 @@ class LyapunovResult:
                 for k, v in self.__dict__.items()}
 
 
-def lyapunov(A, discrete):
-    """Solve eq. (54)'s first equation for the closed-loop matrix A (Q = I, balanced)."""
+def lyapunov(A: np.ndarray, discrete: bool) -> LyapunovResult:
+    """Solve eq. (54)'s first equation for a closed-loop matrix, Q = I.
+
+    A^T P + P A = -Q (continuous) or A^T P A - P = -Q (discrete), in the balanced
+    coordinates of scipy.linalg.matrix_balance (LyapunovResult).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        The closed loop (1/s, or per sample when discrete).
+    discrete : bool
+
+    Returns
+    -------
+    LyapunovResult
+    """
     A = np.asarray(A, float)
     Ab, T = linalg.matrix_balance(A, permute=False)
     n = A.shape[0]
