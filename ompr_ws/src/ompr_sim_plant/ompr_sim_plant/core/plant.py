@@ -443,6 +443,10 @@ class ServoPlant(CompiledStep):
             return self._step_fused(command, out)
         if self.fast:
             return self._step_fast(command, out)
+        return self._step_numpy(command, out)
+
+    def _step_numpy(self, command, out):
+        """step() on numpy: the reference of the compiled step (plant_fast.py)."""
         bank = self._bank
         hold = self._latched_brake or command is None or command.mode == MODE_HOLD
         if not hold:
