@@ -46,3 +46,19 @@ def test_lag_along_the_path_is_no_contour_error():
     _, velocity = reference_at(task, time)
     m = run_metrics(_run(task, lagged, velocity, time))
     assert m['max_contour_error_mm'] < 1e-9
+
+
+def test_the_settle_is_reported_apart_for_a_single_pass_run():
+    """One rule for single- and multi-pass runs (M11): the figures cover the motion, the
+    settle after the last reference sample is settle_max_contour_error_mm."""
+    task = build_trajectory('line', duration=2.0, **{'line.end_x': -0.25})
+    time = np.round(np.arange(0.0, 2.5, 0.001), 9)
+    reference, velocity = reference_at(task, time)
+    actual = reference.copy()
+    settle = time > 2.0 + 1e-9
+    actual[:, 1] += np.where(settle, 7e-6, 2e-6)          # line along X: Y is the normal
+    m = run_metrics(_run(task, actual, velocity, time))
+    assert m['max_contour_error_mm'] == pytest.approx(2e-3, rel=1e-9)
+    assert m['rms_contour_error_mm'] == pytest.approx(2e-3, rel=1e-9)
+    assert m['settle_max_contour_error_mm'] == pytest.approx(7e-3, rel=1e-9)
+    assert 'passes' not in m

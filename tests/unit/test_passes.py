@@ -160,3 +160,24 @@ def _single_run(task):
     return RunData(run={'path': 'line'}, task=task, joints=None, time=t, position=zeros5,
                    velocity=zeros5, effort=zeros5, tool_time=t, tool_position=position,
                    tool_velocity=velocity)
+
+
+def test_a_shared_boundary_sample_is_counted_in_one_pass():
+    """Closed path (full circle, passes back to back): the sample at a pass boundary
+    belongs to the next pass only (M12), so a spike there is in that pass alone."""
+    task = build_trajectory('arc', duration=2.0, passes=3, **{'arc.radius': 0.02}, **SMOOTH)
+    t = np.round(np.arange(0.0, task.time[-1] + 0.1, 1e-3), 9)
+    position, velocity = metrics.reference_at(task, t)
+    radial = np.zeros_like(position)
+    radial[:, :2] = position[:, :2] / np.linalg.norm(position[:, :2], axis=1, keepdims=True)
+    offset = np.full(t.size, 1e-6)
+    offset[np.argmin(np.abs(t - 2.0))] = 5e-6              # the boundary of passes 1 and 2
+    zeros5 = np.zeros((t.size, 5))
+    data = RunData(run={'path': 'arc'}, task=task, joints=None, time=t, position=zeros5,
+                   velocity=zeros5, effort=zeros5, tool_time=t,
+                   tool_position=position + offset[:, None] * radial, tool_velocity=velocity)
+    per_pass = metrics.pass_metrics(data)
+    np.testing.assert_allclose([p['max_contour_error_mm'] * 1e3 for p in per_pass],
+                               [1.0, 5.0, 1.0], rtol=1e-4)
+    counts = np.bincount(metrics.sample_passes(data)[metrics.contact_mask(data)])
+    np.testing.assert_array_equal(counts, [2000, 2000, 2001, 99])

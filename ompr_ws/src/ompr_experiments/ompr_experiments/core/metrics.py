@@ -2,26 +2,34 @@
 the controller's own estimate: the true tool points against the exact reference path.
 
 - contour error: distance from each true tool point to the nearest point of the nearby
-  piece of the exact path; `max/rms_contour_error_mm` in the surface tangent plane (A9:
-  X-Y for the flat mirror, what section 5 measures), `..._3d_mm` in space;
+  piece of the exact path (T10, M10): the piece within a window of arc length around the
+  reference's own planned progress s(t) along the path (not around the nearest point of
+  the reference point, which is ambiguous where a path closes or meets itself), running
+  on across a closed path's seam; `max/rms_contour_error_mm` in the surface tangent
+  plane (A9: X-Y for the flat mirror, what section 5 measures), `..._3d_mm` in space;
 - velocity error: true tool velocity minus the reference velocity at the same time,
   per world axis; `max_velocity_error_x/y_mm_s` (Figs. 13, 16, 19).
 
-A multi-pass run (planner `passes` > 1) is measured where the tool is on the mirror: inside
-the pass windows of its path_parameters (the return moves and dwells between passes, tool
-lifted, are left out; so is the settle after the last pass, where the tool is lifted too,
-M8: `settle_max_contour_error_mm` reports it separately). `passes` then lists the same
-figures per pass, over each pass window.
+The figures cover the motion (A11, M11): the pass windows of the reference (one window,
+the whole reference, for a single-pass run), each sample in exactly one pass (M12). The
+return moves and dwells between the passes of an open path (tool lifted) are left out;
+the settle after the last reference sample (the tool is lifted at the planned end, M8) is
+reported on its own for every run, `settle_max_contour_error_mm`. A multi-pass run
+(planner `passes` > 1) lists the same figures per pass in `passes`.
 """
 
 import numpy as np
 
 from ompr_contour_ctrl.core.reference_interpolation import QuinticReference
-from ompr_contour_ctrl.core.trajectories import pass_windows, path_from_parameters
+from ompr_contour_ctrl.core.time_scaling import make_time_scaling
+from ompr_contour_ctrl.core.trajectories import (pass_of_samples, pass_windows,
+                                                 path_from_parameters)
 
-NEARBY_WINDOW = 0.02     # m of arc length around the reference point searched for the nearest
+NEARBY_WINDOW = 0.05     # m, largest half-width of the arc-length window searched
 _EDGE = 1e-9             # s, tolerance of the window edges
-_MIN_WINDOW = 1e-3       # m, smallest arc-length window of the nearest-point search
+_MIN_WINDOW = 1e-3       # m, smallest half-width of the window
+_WINDOW_FACTOR = 4.0     # window = 4 |tool - reference| (the nearest point lies within
+#                          ~2 |tool - reference| of arc length of the reference point)
 
 
 def reference_at(task, times):
@@ -43,68 +51,76 @@ def reference_at(task, times):
     return position, velocity
 
 
-def contact_mask(data):
-    """Samples of data.tool_time where the tool is on the mirror: all of them, or for a
-    multi-pass run the pass windows and the settle after the last pass."""
-    t = np.asarray(data.tool_time, dtype=float)
-    windows = pass_windows(data.task.path_parameters)
+def motion_windows(task):
+    """[(start, end), ...] s of the passes of the reference: its pass windows, or for a
+    single-pass reference one window from its first to its last sample."""
+    windows = pass_windows(task.path_parameters)
     if windows is None:
-        return np.ones(t.shape, dtype=bool)
-    mask = t >= windows[-1][1] - _EDGE
-    for a, b in windows:
-        mask |= (t >= a - _EDGE) & (t <= b + _EDGE)
-    return mask
+        windows = [(float(task.time[0]), float(task.time[-1]))]
+    return windows
+
+
+def sample_passes(data):
+    """Pass index of every sample of data.tool_time (passes.pass_of_samples): 0..P-1 in a
+    pass (each sample in one), -1 where the tool is lifted between passes, P in the
+    settle after the last reference sample."""
+    return pass_of_samples(motion_windows(data.task), data.tool_time, _EDGE)
+
+
+def contact_mask(data):
+    """Samples of data.tool_time that are measured: the passes and the settle after the
+    last (everything but an open path's return moves and dwells between passes)."""
+    return sample_passes(data) >= 0
+
+
+def reference_progress(task, path, times, passes):
+    """Arc length s (m, (N,)) of the reference's own point on the path at `times`: its
+    planned progress, s = L sigma(t - a_j) (timing arc_length) or s(u) with
+    u = u_start + (u_end - u_start) sigma(t - a_j) (timing native; T1), sigma the
+    reference's time scaling over one pass (T2), a_j the start of the sample's pass;
+    the path's end L in the settle; NaN where the tool is lifted (passes -1).
+
+    `passes`: sample_passes of the times. The windowed search only needs the centre of
+    its window, so s(u) comes from the path's search table (Path.table_arc_length).
+    """
+    p = task.path_parameters
+    windows = motion_windows(task)
+    duration = p.get('duration') or (windows[0][1] - windows[0][0])
+    scaling = make_time_scaling(p.get('time_scaling', 'constant'), duration,
+                                p.get('ramp_time', 0.0) or 0.0)
+    t = np.asarray(times, dtype=float)
+    start = np.array([a for a, _ in windows])
+    moving = (passes >= 0) & (passes < len(windows))
+    sigma = np.full(t.shape, np.nan)
+    sigma[moving] = scaling.evaluate(t[moving] - start[passes[moving]])[0]
+    sigma[passes == len(windows)] = 1.0
+    if p.get('timing', 'native') == 'arc_length':
+        return path.length * sigma
+    s = np.full(t.shape, np.nan)
+    known = ~np.isnan(sigma)
+    s[known] = path.table_arc_length(path.u_start + (path.u_end - path.u_start) * sigma[known])
+    return s
 
 
 def contour_errors(data):
-    """(in-plane distance (K,), 3-D distance (K,), reference positions (K, 3)), m. For a
-    multi-pass run the distances are NaN where the tool is lifted (contact_mask)."""
+    """(in-plane distance (K,), 3-D distance (K,), reference positions (K, 3)), m: the
+    distance of each true tool point to the piece of path within a window of arc length
+    around the reference's progress (reference_progress; half-width 4 |tool - reference|,
+    1 mm to NEARBY_WINDOW). NaN where the tool is lifted between passes (contact_mask)."""
     path = path_from_parameters(data.task.path_name, data.task.path_parameters)
     reference, _ = reference_at(data.task, data.tool_time)
-    mask = contact_mask(data)
+    passes = sample_passes(data)
+    mask = passes >= 0
     in_plane = np.full(mask.shape, np.nan)
     spatial = np.full(mask.shape, np.nan)
     if mask.any():
-        near_reference = _reference_parameters(data, path, reference, mask)
+        progress = reference_progress(data.task, path, data.tool_time[mask], passes[mask])
         tool = data.tool_position[mask]
-        # The nearest point lies within ~2 |tool - reference| of arc length from the
-        # reference point wherever that is small against the curvature radius: search
-        # there (at most NEARBY_WINDOW), which costs far less for small errors.
-        deviation = float(np.max(np.linalg.norm(tool - reference[mask], axis=1)))
-        window = min(NEARBY_WINDOW, max(_MIN_WINDOW, 4.0 * deviation))
-        near = path.nearest(tool, near=near_reference, window=window)
+        deviation = np.linalg.norm(tool - reference[mask], axis=1)
+        window = np.clip(_WINDOW_FACTOR * deviation, _MIN_WINDOW, NEARBY_WINDOW)
+        near = path.nearest_along(tool, progress, window)
         in_plane[mask], spatial[mask] = near.in_plane_distance, near.distance
     return in_plane, spatial, reference
-
-
-def _reference_parameters(data, path, reference, mask):
-    """Path parameters of the reference points of the masked samples (global nearest),
-    computed once for the first pass and reused for the others when their samples fall at
-    the same times within the pass (the usual case: pass starts on whole control periods)."""
-    windows = pass_windows(data.task.path_parameters)
-    if windows is None:
-        return path.nearest(reference[mask]).parameter
-    t = np.asarray(data.tool_time, dtype=float)
-    out = np.empty(t.shape)
-    done = np.zeros(t.shape, dtype=bool)
-    first = None
-    for a, b in windows:
-        m = (t >= a - _EDGE) & (t <= b + _EDGE) & mask
-        if not m.any():
-            continue
-        rel = t[m] - a
-        if first is not None and rel.shape == first[0].shape and \
-                np.allclose(rel, first[0], rtol=0.0, atol=1e-9):
-            out[m] = first[1]
-        else:
-            out[m] = path.nearest(reference[m]).parameter
-            if first is None:
-                first = (rel, out[m].copy())
-        done |= m
-    rest = mask & ~done                                  # the settle after the last pass
-    if rest.any():
-        out[rest] = path.nearest(reference[rest]).parameter
-    return out[mask]
 
 
 def velocity_errors(data):
@@ -123,9 +139,9 @@ def _figures(in_plane, spatial, dv):
     }
 
 
-def pass_metrics(data, in_plane=None, spatial=None, dv=None):
+def pass_metrics(data, in_plane=None, spatial=None, dv=None, passes=None):
     """Per pass of a multi-pass run: {'pass', 'start_s', 'end_s', the figures of
-    run_metrics over the pass window}; [] for a single-pass run."""
+    run_metrics over the pass's samples (sample_passes)}; [] for a single-pass run."""
     windows = pass_windows(data.task.path_parameters)
     if windows is None:
         return []
@@ -133,10 +149,11 @@ def pass_metrics(data, in_plane=None, spatial=None, dv=None):
         in_plane, spatial, _ = contour_errors(data)
     if dv is None:
         dv = velocity_errors(data)
-    t = np.asarray(data.tool_time, dtype=float)
+    if passes is None:
+        passes = sample_passes(data)
     out = []
     for j, (a, b) in enumerate(windows):
-        m = (t >= a - _EDGE) & (t <= b + _EDGE)
+        m = passes == j
         if not m.any():
             continue
         entry = {'pass': j + 1, 'start_s': a, 'end_s': b}
@@ -146,24 +163,22 @@ def pass_metrics(data, in_plane=None, spatial=None, dv=None):
 
 
 def run_metrics(data, bag=None):
-    """The results.json entry of one run (for a multi-pass run over the pass windows, with
-    `passes`: the figures of every pass, `pass_count` and `settle_max_contour_error_mm`)."""
+    """The results.json entry of one run: the figures over the motion (the passes), the
+    settle after the last reference sample apart (`settle_max_contour_error_mm`), and for
+    a multi-pass run `passes` (the figures of every pass) and `pass_count`."""
     in_plane, spatial, _ = contour_errors(data)
     dv = velocity_errors(data)
-    mask = contact_mask(data)
-    windows = pass_windows(data.task.path_parameters)
-    settle = None
-    if windows is not None:                  # the passes only; the settle on its own
-        t = np.asarray(data.tool_time, dtype=float)
-        settle = mask & (t > windows[-1][1] + _EDGE)
-        mask = mask & ~settle
+    passes = sample_passes(data)
+    count = len(motion_windows(data.task))
+    motion = (passes >= 0) & (passes < count)
+    settle = passes == count
     m = {'path': data.path, 'strategy': data.strategy}
-    m.update(_figures(in_plane[mask], spatial[mask], dv[mask]))
-    if settle is not None and settle.any():
+    m.update(_figures(in_plane[motion], spatial[motion], dv[motion]))
+    if settle.any():
         m['settle_max_contour_error_mm'] = float(np.max(in_plane[settle]) * 1e3)
     m['duration_s'] = float(data.tool_time[-1] - data.tool_time[0])
     m['bag'] = bag
-    per_pass = pass_metrics(data, in_plane, spatial, dv)
+    per_pass = pass_metrics(data, in_plane, spatial, dv, passes)
     if per_pass:
         m['pass_count'] = len(per_pass)
         m['passes'] = per_pass

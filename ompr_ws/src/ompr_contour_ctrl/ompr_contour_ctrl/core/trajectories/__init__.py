@@ -17,7 +17,7 @@ from .builders import (PATH_TYPES, SURFACE_PARAMS, TIMING_PARAMS, TIMINGS, Param
                        parse_path_name, path_from_parameters, path_parameters, plan,
                        plan_from_parameters, plan_trajectory, read_waypoints, resolve_spec,
                        sample_count, spec_from_parameters)
-from .passes import pass_windows, repeat_passes
+from .passes import pass_of_samples, pass_windows, repeat_passes
 from .path import NearestPoint, Path
 
 TaskTrajectory = TaskSamples
@@ -27,6 +27,6 @@ __all__ = ['PATH_TYPES', 'SURFACE_PARAMS', 'TIMING_PARAMS', 'TIMINGS', 'NearestP
            'ParamSpec', 'Path', 'PathParameterError', 'PathType', 'Plan', 'PlanSpec',
            'TaskSamples', 'TaskTrajectory', 'automatic_duration', 'build_path',
            'build_trajectory', 'default_presets_file', 'load_presets', 'parse_path_name',
-           'pass_windows', 'path_from_parameters', 'path_parameters', 'plan', 'plan_from_parameters',
-           'plan_trajectory', 'read_waypoints', 'repeat_passes', 'resolve_spec', 'sample_count',
-           'spec_from_parameters']
+           'pass_of_samples', 'pass_windows', 'path_from_parameters', 'path_parameters', 'plan',
+           'plan_from_parameters', 'plan_trajectory', 'read_waypoints', 'repeat_passes',
+           'resolve_spec', 'sample_count', 'spec_from_parameters']

@@ -177,3 +177,24 @@ def pass_windows(parameters):
     if not windows or int(parameters.get('passes', 1)) <= 1:
         return None
     return [(float(a), float(b)) for a, b in windows]
+
+
+def pass_of_samples(windows, times, tolerance=1e-9):
+    """Which pass each time belongs to (int array like `times`), each sample to at most
+    one: j inside pass j's window [a_j, b_j] except where the next pass starts, so that a
+    closed path's shared boundary sample b_j = a_{j+1} is the next pass's first (windows
+    half-open where passes meet); -1 before the first pass and between passes (an open
+    path's return move and dwell); len(windows) after the last pass's end (the settle).
+
+    windows: [(start, end), ...] s in time order (pass_windows); tolerance: s, of the
+    window edges (sample times are whole control periods up to rounding).
+    """
+    t = np.asarray(times, dtype=float)
+    out = np.full(t.shape, -1, dtype=int)
+    for j, (a, b) in enumerate(windows):
+        inside = (t >= a - tolerance) & (t <= b + tolerance)
+        if j + 1 < len(windows):
+            inside &= t < windows[j + 1][0] - tolerance
+        out[inside] = j
+    out[t > windows[-1][1] + tolerance] = len(windows)
+    return out

@@ -9,7 +9,11 @@
     (global search on a dense arc-length table through a k-d tree, then safeguarded
     Newton on (C(u) - P) . C'(u) = 0 from every discrete local minimum of the distance),
     returning parameter, arc length, point, vector, 3-D distance and the in-plane distance
-    of A9 (component in the surface tangent plane at the nearest point).
+    of A9 (component in the surface tangent plane at the nearest point);
+  - nearest_along(points, s, window): the same on the piece of path within `window` of
+    arc length around s (the contour error metric's "nearby piece"), running on across
+    the path's continuations: a closed path's seam (`closed`), an end point that meets an
+    inner point of the path with the same tangent (`continuations()`).
 """
 
 import dataclasses
@@ -22,6 +26,9 @@ from ..frenet import frenet_frames
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(16)
 _NEAREST_BLOCK = 8192         # query points per block of Path.nearest
+_ALONG_CANDIDATES = 1 << 21   # table samples per block of Path.nearest_along
+CLOSED_TOLERANCE = 1e-7       # m: an end point this close to a point of the path meets it
+_JOIN_COSINE_TOLERANCE = 1e-6  # 1 - cos of the largest tangent angle where the path meets
 
 
 @dataclass
@@ -43,6 +50,17 @@ class NearestPoint:
     surface_normal: np.ndarray
 
 
+def _concatenate(parts):
+    return NearestPoint(*(np.concatenate([getattr(r, f.name) for r in parts])
+                          for f in dataclasses.fields(NearestPoint)))
+
+
+def _first(result):
+    """The NearestPoint of a single query point (unbatched fields)."""
+    return NearestPoint(*(np.asarray(getattr(result, f.name))[0]
+                          for f in dataclasses.fields(NearestPoint)))
+
+
 class Path:
     """A curve on a surface. `curve`: a PlanarCurve; `surface`: an ompr_kinematics Surface.
 
@@ -58,6 +76,10 @@ class Path:
         self.u_end = float(curve.u_end)
         self._build_length_table(max_panels)
         self._dense = None
+        self._continuations = None
+        # closed: the end point is the start point (the arc's full circle, an ellipse, ...)
+        ends = self.point(np.array([self.u_start, self.u_end]))
+        self.closed = bool(np.linalg.norm(ends[1] - ends[0]) <= CLOSED_TOLERANCE)
         self.path_type = ''         # set by the builders: the path type
         self.description = {}       # and its complete geometry parameters
 
@@ -182,58 +204,169 @@ class Path:
             count = int(min(max(math.ceil(self.length / spacing) + 1, 64), 400000))
             s = np.linspace(0.0, self.length, count)
             u = self.parameter_at(s)
+            u[0], u[-1] = self.u_start, self.u_end
             points = self.point(u)
             from scipy.spatial import cKDTree
             self._dense = (u, s, points, cKDTree(points), self.length / (count - 1))
         return self._dense
 
-    def nearest(self, points, near=None, window=None):
-        """Nearest points of the path to `points` (M, 3) (or one point (3,)).
+    def table_arc_length(self, u):
+        """s(u) (N,), m, interpolated linearly in the nearest-point search table (samples
+        at most 1 mm apart in s): cheap, for the centres of windowed searches; off the
+        exact arc_length by at most h_u^2 / 8 max |s''(u)| (h_u the table's step in u)."""
+        u_tab, s_tab, *_ = self._dense_table()
+        return np.interp(np.asarray(u, dtype=float), u_tab, s_tab)
 
-        Global by default. With `near` (native parameters (M,), e.g. of the reference
-        samples) and `window` (m of arc length), only the part of the path within
-        `window` of `near` is searched (cheaper, and the right question for contour
-        error: the nearest point of the nearby piece of path).
+    def continuations(self):
+        """(s_before, s_after): where the path goes on beyond its start and beyond its
+        end, as arc lengths (m) of the path, None for an open end.
+
+        A closed path (`closed`: its end point on its start point) goes on at its start
+        beyond its end and at its end before its start: (length, 0). An end point that
+        lies on an inner point of the path with the same tangent goes on there (the last
+        circle of the concentric tool path closes on itself: beyond the end the path is
+        that circle again). Windowed searches (`nearest_along`) run on across them.
         """
+        if self._continuations is None:
+            if self.closed:
+                self._continuations = (self.length, 0.0)
+            else:
+                self._continuations = (self._inner_join(at_start=True),
+                                       self._inner_join(at_start=False))
+        return self._continuations
+
+    def _inner_join(self, at_start):
+        """Arc length of the inner point where the path meets its start (end) point with
+        the same tangent, or None."""
+        u_tab, s_tab, _, tree, spacing = self._dense_table()
+        u_end = self.u_start if at_start else self.u_end
+        s_end = 0.0 if at_start else self.length
+        c, d1, _ = self.evaluate(np.array([u_end]))
+        near = np.asarray(tree.query_ball_point(c[0], r=2.0 * spacing), dtype=int)
+        near = near[np.abs(s_tab[near] - s_end) > 4.0 * spacing]
+        if near.size == 0:
+            return None
+        u, d2 = self._refine(np.repeat(c, near.size, axis=0), near, u_tab)
+        best = int(np.argmin(d2))
+        if d2[best] > CLOSED_TOLERANCE ** 2:
+            return None
+        tangent = self.evaluate(u[best:best + 1])[1][0]
+        cosine = float(tangent @ d1[0]) / float(np.linalg.norm(tangent) * np.linalg.norm(d1[0]))
+        if cosine < 1.0 - _JOIN_COSINE_TOLERANCE:
+            return None                     # the path crosses its end point: no continuation
+        return float(self.arc_length(u[best:best + 1])[0])
+
+    @staticmethod
+    def _points(points):
         points = np.asarray(points, dtype=float)
         single = points.ndim == 1
         points = np.atleast_2d(points)
         if points.shape[-1] != 3 or not np.all(np.isfinite(points)):
             raise ValueError('query points must be finite (M, 3)')
+        return points, single
+
+    def nearest(self, points, near=None, window=None):
+        """Nearest points of the path to `points` (M, 3) (or one point (3,)).
+
+        Global by default. With `near` (native parameters (M,), e.g. of the reference
+        samples) and `window` (m of arc length, scalar or (M,)), only the part of the
+        path within `window` of `near` is searched (`nearest_along`: cheaper, and the
+        right question for contour error: the nearest point of the nearby piece of path;
+        the piece runs on across a closed path's seam).
+        """
+        points, single = self._points(points)
+        if near is not None:
+            if window is None:
+                raise ValueError('nearest(): `near` needs a `window` (m of arc length)')
+            near = np.broadcast_to(np.asarray(near, dtype=float), (points.shape[0],))
+            result = self.nearest_along(points, self.arc_length(near), window)
+            return _first(result) if single else result
         if points.shape[0] > _NEAREST_BLOCK:
             # Each point's answer is its own: blocks bound the candidate lists (a global
             # query of a 10-minute run held GBs of them at once).
-            near = None if near is None else np.broadcast_to(
-                np.asarray(near, dtype=float), (points.shape[0],))
-            parts = [self.nearest(points[i:i + _NEAREST_BLOCK],
-                                  None if near is None else near[i:i + _NEAREST_BLOCK], window)
-                     for i in range(0, points.shape[0], _NEAREST_BLOCK)]
-            return NearestPoint(*(np.concatenate([getattr(r, f.name) for r in parts])
-                                  for f in dataclasses.fields(NearestPoint)))
-        u_tab, s_tab, p_tab, tree, spacing = self._dense_table()
+            return _concatenate([self.nearest(points[i:i + _NEAREST_BLOCK])
+                                 for i in range(0, points.shape[0], _NEAREST_BLOCK)])
+        u_tab, _, _, tree, spacing = self._dense_table()
+        d0, _ = tree.query(points)
+        balls = tree.query_ball_point(points, r=d0 + 1.01 * spacing + 1e-15)
+        sizes = np.fromiter((len(b) for b in balls), dtype=int, count=len(balls))
+        query = np.repeat(np.arange(points.shape[0]), sizes)
+        index = np.fromiter((i for b in balls for i in b), dtype=int, count=int(sizes.sum()))
+        low = np.zeros(index.size, dtype=int)
+        high = np.full(index.size, u_tab.size - 1)
+        best_u, _ = self._best_seed(points, query, index, low, high)
+        result = self._result(points, best_u)
+        return _first(result) if single else result
+
+    def nearest_along(self, points, arc_length, window):
+        """Nearest points of the piece of path within `window` of arc length around
+        `arc_length` to `points` (M, 3) (or one point (3,)).
+
+        Parameters: arc_length (M,) m, the centre of each point's piece (e.g. the
+        reference's own progress s(t) along the path); window (M,) or scalar, m. The piece
+        is [s - window, s + window] clipped to the path and continued where the path goes
+        on beyond its ends (`continuations`: a closed path's window wraps across its
+        seam). At an open end the piece ends: a point beyond it has the end point as its
+        nearest point (overshoot off the end of the path is a distance to the path).
+        Returns a NearestPoint (world frame, m).
+        """
+        points, single = self._points(points)
+        m = points.shape[0]
+        s = np.broadcast_to(np.asarray(arc_length, dtype=float), (m,))
+        w = np.broadcast_to(np.asarray(window, dtype=float), (m,))
+        if not (np.all(np.isfinite(s)) and np.all(np.isfinite(w)) and np.all(w >= 0.0)):
+            raise ValueError('nearest_along(): arc lengths and windows must be finite, '
+                             'windows >= 0')
+        if m == 0:
+            return self._result(points, np.empty(0))
+        *_, spacing = self._dense_table()
+        # Blocks bound the candidate lists (about 2 w / spacing samples per point).
+        cost = np.cumsum(np.minimum(2.0 * w, 2.0 * self.length) / spacing + 8.0)
+        cuts = [0]
+        while cuts[-1] < m:
+            a = cuts[-1]
+            spent = cost[a - 1] if a else 0.0
+            b = int(np.searchsorted(cost, spent + _ALONG_CANDIDATES, side='right'))
+            cuts.append(min(max(b, a + 1), a + _NEAREST_BLOCK, m))
+        parts = [self._along_block(points[a:b], s[a:b], w[a:b])
+                 for a, b in zip(cuts[:-1], cuts[1:])]
+        result = parts[0] if len(parts) == 1 else _concatenate(parts)
+        return _first(result) if single else result
+
+    def _along_block(self, points, s, w):
+        u_tab, s_tab, _, _, _ = self._dense_table()
         count = u_tab.size
-        if near is None:
-            d0, _ = tree.query(points)
-            balls = tree.query_ball_point(points, r=d0 + 1.01 * spacing + 1e-15)
-            sizes = np.fromiter((len(b) for b in balls), dtype=int, count=len(balls))
-            query = np.repeat(np.arange(points.shape[0]), sizes)
-            index = np.fromiter((i for b in balls for i in b), dtype=int, count=int(sizes.sum()))
-            low = np.zeros(index.size, dtype=int)
-            high = np.full(index.size, count - 1)
-        else:
-            near = np.broadcast_to(np.asarray(near, dtype=float), (points.shape[0],))
-            if window is None:
-                raise ValueError('nearest(): `near` needs a `window` (m of arc length)')
-            s_near = self.arc_length(near)
-            first = np.searchsorted(s_tab, s_near - window, side='left')
-            last = np.searchsorted(s_tab, s_near + window, side='right') - 1
-            first = np.clip(first, 0, count - 1)
-            last = np.clip(np.maximum(last, first), 0, count - 1)
-            sizes = last - first + 1
-            query = np.repeat(np.arange(points.shape[0]), sizes)
-            offsets = np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes)
-            index = np.repeat(first, sizes) + offsets
-            low, high = np.repeat(first, sizes), np.repeat(last, sizes)
+        length = self.length
+        s = np.clip(s, 0.0, length)
+        lo_s, hi_s = s - w, s + w
+        rows = np.arange(points.shape[0])
+        ranges = [(rows, np.maximum(lo_s, 0.0), np.minimum(hi_s, length))]
+        before, after = self.continuations()
+        if after is not None:                    # the piece runs on beyond the end ...
+            over = hi_s > length
+            ranges.append((rows[over], np.full(int(over.sum()), after),
+                           np.minimum(after + (hi_s[over] - length), length)))
+        if before is not None:                   # ... and before the start
+            under = lo_s < 0.0
+            ranges.append((rows[under], np.maximum(before + lo_s[under], 0.0),
+                           np.full(int(under.sum()), before)))
+        query = np.concatenate([r[0] for r in ranges])
+        first = np.searchsorted(s_tab, np.concatenate([r[1] for r in ranges]), side='left')
+        last = np.searchsorted(s_tab, np.concatenate([r[2] for r in ranges]), side='right') - 1
+        first = np.clip(first, 0, count - 1)
+        last = np.clip(np.maximum(last, first), 0, count - 1)
+        sizes = last - first + 1
+        offsets = np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+        index = np.repeat(first, sizes) + offsets
+        low, high = np.repeat(first, sizes), np.repeat(last, sizes)
+        best_u, _ = self._best_seed(points, np.repeat(query, sizes), index, low, high)
+        return self._result(points, best_u)
+
+    def _best_seed(self, points, query, index, low, high):
+        """(u (M,), squared distance (M,)) of the best refined seed of each query point:
+        candidates are table samples `index` of point `query`, searched in [low, high]."""
+        u_tab, _, p_tab, _, _ = self._dense_table()
+        count = u_tab.size
         # Seeds: discrete local minima of the sampled distance along the path.
         target = points[query]
         dist = np.sum((p_tab[index] - target) ** 2, axis=-1)
@@ -248,22 +381,22 @@ class Path:
         u, d2 = self._refine(points[query], index, u_tab)
         # Best seed per query point.
         order = np.lexsort((d2, query))
-        query, u = query[order], u[order]
+        query, u, d2 = query[order], u[order], d2[order]
         first_of = np.concatenate([[True], query[1:] != query[:-1]])
         best_u = np.empty(points.shape[0])
+        best_d2 = np.empty(points.shape[0])
         best_u[query[first_of]] = u[first_of]
+        best_d2[query[first_of]] = d2[first_of]
+        return best_u, best_d2
+
+    def _result(self, points, best_u):
         c = self.point(best_u)
         vector = c - points
         w = self.surface_normal(best_u)
         in_plane = vector - np.sum(vector * w, axis=-1, keepdims=True) * w
-        result = NearestPoint(best_u, self.arc_length(best_u), c, vector,
-                              np.linalg.norm(vector, axis=-1),
-                              np.linalg.norm(in_plane, axis=-1), w)
-        if single:
-            result = NearestPoint(*(np.asarray(f)[0] for f in (
-                result.parameter, result.arc_length, result.point, result.vector,
-                result.distance, result.in_plane_distance, result.surface_normal)))
-        return result
+        return NearestPoint(best_u, self.arc_length(best_u), c, vector,
+                            np.linalg.norm(vector, axis=-1),
+                            np.linalg.norm(in_plane, axis=-1), w)
 
     def _refine(self, targets, index, u_tab):
         """Minimise |C(u) - P|^2 near table sample `index`: safeguarded Newton on
