@@ -31,6 +31,7 @@ SETTLE = 0.2               # s after the last reference sample
 FAMILIES = {
     'line': {},
     'arc': {},
+    'arc_two_turns': {'arc.sweep': 4.0 * math.pi},     # closed, runs over itself
     'spiral': {'spiral.turns': 1.25},
     'raster': {'mirror_diameter': 0.1},
     'concentric': {'mirror_diameter': 0.1},
@@ -39,7 +40,7 @@ FAMILIES = {
     'lissajous': {},
     'rose': {},
 }
-CLOSED = {'arc', 'ellipse', 'lissajous', 'rose', 'csv_closed'}
+CLOSED = {'arc', 'arc_two_turns', 'ellipse', 'lissajous', 'rose', 'csv_closed'}
 
 
 def _waypoints_file(tmp_path, closed):
@@ -62,7 +63,7 @@ def _plan(family, tmp_path, timing, passes):
         overrides.update(time_scaling='smooth', ramp_time=0.5)
     if family.startswith('csv'):
         return plan_trajectory(_waypoints_file(tmp_path, family == 'csv_closed'), **overrides)
-    return plan_trajectory(family, **dict(overrides, **FAMILIES[family]))
+    return plan_trajectory(family.split('_')[0], **dict(overrides, **FAMILIES[family]))
 
 
 def _windows(task):
@@ -106,6 +107,15 @@ def _offset(t):
     return OFFSET * (0.55 + 0.45 * np.cos(5.0 * t)) * np.where(np.floor(t) % 2 == 0, 1, -1)
 
 
+def _tool_run(task, t, tool, velocity=None):
+    """RunData of a tool trace (K, 3) at times t (joints unused by the metric)."""
+    zeros = np.zeros((t.size, 5))
+    return RunData(run={'path': task.path_name, 'strategy': 'ff_ccc'}, task=task,
+                   joints=None, time=t, position=zeros, velocity=zeros, effort=zeros,
+                   tool_time=t, tool_position=tool,
+                   tool_velocity=np.zeros((t.size, 3)) if velocity is None else velocity)
+
+
 def _lagged_run(plan):
     """RunData of a tool LAG s behind the reference with the in-plane normal offset
     _offset(t) (and LIFTED where the tool is lifted); returns (data, u, expected)."""
@@ -121,11 +131,7 @@ def _lagged_run(plan):
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     offset = np.where(lifted, LIFTED, _offset(t))
     tool = c + offset[:, None] * normal + 2e-5 * w        # 20 um along w: not in-plane
-    zeros = np.zeros((t.size, 5))
-    data = RunData(run={'path': task.path_name, 'strategy': 'ff_ccc'}, task=task,
-                   joints=None, time=t, position=zeros, velocity=zeros, effort=zeros,
-                   tool_time=t, tool_position=tool, tool_velocity=np.zeros((t.size, 3)))
-    return data, u, np.where(lifted, np.nan, np.abs(offset))
+    return _tool_run(task, t, tool), u, np.where(lifted, np.nan, np.abs(offset))
 
 
 def _local_polyline_distance(path, points, u, half_length=5e-4, count=101):
@@ -229,11 +235,7 @@ def test_overshoot_beyond_an_open_end_is_measured_to_the_end_point():
     beyond = t > 2.0
     tool[beyond, 0] += 10e-6 * np.minimum((t[beyond] - 2.0) / 0.1, 1.0)   # 10 um past
     tool[:, 1] += 3e-6
-    zeros = np.zeros((t.size, 5))
-    data = RunData(run={'path': 'line'}, task=task, joints=None, time=t, position=zeros,
-                   velocity=zeros, effort=zeros, tool_time=t, tool_position=tool,
-                   tool_velocity=velocity)
-    m = metrics.run_metrics(data)
+    m = metrics.run_metrics(_tool_run(task, t, tool, velocity))
     assert m['max_contour_error_mm'] == pytest.approx(3e-3, rel=1e-9)
     assert m['settle_max_contour_error_mm'] == pytest.approx(math.hypot(10, 3) * 1e-3, rel=1e-9)
     assert path.continuations() == (None, None)
