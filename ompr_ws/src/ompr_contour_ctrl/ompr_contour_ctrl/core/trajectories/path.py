@@ -212,8 +212,10 @@ class Path:
 
     def table_arc_length(self, u):
         """s(u) (N,), m, interpolated linearly in the nearest-point search table (samples
-        at most 1 mm apart in s): cheap, for the centres of windowed searches; off the
-        exact arc_length by at most h_u^2 / 8 max |s''(u)| (h_u the table's step in u)."""
+        at most 1 mm apart in s): cheap, for the centres of windowed searches. Off the
+        exact arc_length by h_u^2 / 8 max |s''(u)| (h_u the table's step in u) on smooth
+        pieces, a few um on the paper's spiral and the families; more across a jump of
+        the native speed at a breakpoint (raster: 0.5 mm, but it runs by arc length)."""
         u_tab, s_tab, *_ = self._dense_table()
         return np.interp(np.asarray(u, dtype=float), u_tab, s_tab)
 
