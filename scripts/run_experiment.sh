@@ -1,51 +1,115 @@
 #!/usr/bin/env bash
 # Run one contour control experiment through the node graph and record it as an MCAP bag.
 #
-#   scripts/run_experiment.sh --path <line|arc|spiral|raster|concentric|archimedean|csv:FILE>
-#                             --strategy <pid|ccc|ff_ccc|ff_ccc_ilc> --out DIR
-#                             [--duration S] [--passes N] [--rate HZ]
-#                             [--mode lockstep|realtime] [--seed N] [--params FILE] [--quiet]
-#                             [--compose]
+#   scripts/run_experiment.sh --path PATH --strategy STRATEGY --out DIR [options]
+#   scripts/run_experiment.sh --list [WHAT...]    paths, strategies, node parameters
+#   scripts/run_experiment.sh --help
 #
-# Every node is started with `ros2 run` (the real ros2cli where present, else the project's
-# fallback), each in a process group of its own: recorder, trajectory_planner,
-# serial_inverse_solver, servo_plant, contour_controller. The run ends when the plant has
-# simulated the reference plus its settle time; then every node is stopped with SIGINT,
-# the recorder last, and DIR holds the bag (metadata.yaml, DIR_0.mcap) and logs/.
-# If a node fails, the others are stopped, what was recorded is kept, and the script
-# exits 1 naming the node. Bad options or parameter files: exit 2 before any node starts.
-# --passes N: N passes of the same path in one run (--duration is that of one pass); the
-# report then also gives the contour error of every pass.
-# --compose: servo_plant and contour_controller composed in one process
-# (`ros2 run ompr_experiments plant_and_controller`, log plant_and_controller.log): the
-# same nodes, topics and bag, a faster lock-step exchange (docs/performance.md); a
-# failure of either node stops both, the plant braking first.
+#   --path PATH        line | arc | spiral (eq. 57, the section 5 experiments), raster |
+#                      concentric | archimedean (Fig. 4 tool paths), ellipse | lissajous |
+#                      rose, or csv:FILE (rows x, y[, z] in m, at least 4)
+#   --strategy S       pid | ccc | ff_ccc | ff_ccc_ilc
+#   --out DIR          the bag directory to create: new or empty (or see --force)
+#   --duration S       motion time of one pass, s: a whole multiple of the path's sample
+#                      period (20 ms for line and arc, 40 ms for spiral); default: the preset's
+#   --passes N         N passes of the same path in one run (1..10000; the report then
+#                      gives the contour error of every pass)
+#   --time-scaling smooth|constant
+#                      Timing in force by default: line, arc and spiral start and stop
+#                      smoothly, as the README's table (config/paper_experiments.yaml:
+#                      ramp 1 s, at most half the duration); the other paths run at constant
+#                      speed unless their preset or --params sets time_scaling. constant:
+#                      eq. 57's constant speed (a velocity step at the start); smooth: the
+#                      smooth start and stop for any path. The first line of the output says
+#                      which timing the run uses.
+#   --rate HZ          control rate, 10..20000 Hz, 1e9 / HZ a whole number (default 1000)
+#   --mode M           lockstep (default: deterministic) or realtime (wall clock)
+#   --seed N           seed of every random generator, 0..4294967295 (default 0)
+#   --robot FILE       robot description YAML for every node (their robot_file)
+#   --params FILE      ROS 2 parameter file, a section per node (trajectory_planner,
+#                      serial_inverse_solver, servo_plant, contour_controller, recorder)
+#   --force            reuse DIR when it holds a previous run's output: its bag
+#                      (metadata.yaml, *.mcap, *.orig), logs/ and results.json are removed
+#                      first; a DIR with anything else is refused
+#   --compose          servo_plant and contour_controller in one process (`ros2 run
+#                      ompr_experiments plant_and_controller`): the same nodes, topics and
+#                      bag, a faster lock-step exchange; a failure of either stops both
+#   --quiet            only errors and the final report line
+#   --list [WHAT...]   `python -m ompr_experiments.cli.catalog WHAT...`: the paths,
+#                      strategies and every node's parameters with units and ranges
+#
+# Every option, file and the whole reference trajectory are checked before any node
+# starts; a problem exits 2 naming the option or file, key, value and rule, and writes
+# nothing to DIR. Every node is then started with `ros2 run` (the real ros2cli where
+# present, else the project's fallback), each in a process group of its own: recorder,
+# trajectory_planner, serial_inverse_solver, servo_plant, contour_controller; their logs
+# are written to DIR/logs/ as they run (with run.yaml, the run's parameter file). Progress
+# is shown on a terminal, and as a line every 10 % (or 10 s) on a pipe or in CI. The run
+# ends when the plant has simulated the reference plus its settle time; then every node
+# is stopped with SIGINT, the recorder last, and DIR holds the bag (metadata.yaml,
+# DIR_0.mcap) and logs/; the last line is the `bag_tool report --brief` line.
+#
+# Exit status: 0 the run is complete; 1 a node failed (named, with its exit status or the
+# signal that killed it; the others are stopped, what was recorded is kept); 2 bad options
+# or files; 130 on SIGINT, 143 on SIGTERM (the graph is stopped, the recorder closes the
+# bag: it holds the run up to the signal and `bag_tool report` marks it incomplete).
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 2; }
+HELP_LINES=$(awk 'NR > 1 && !/^#/ { print NR - 1; exit }' "${BASH_SOURCE[0]}")
+help() { sed -n "2,${HELP_LINES}p" "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage_error() {
+  echo "run_experiment: error: $*" >&2
+  sed -n '4,6p' "${BASH_SOURCE[0]}" | sed 's/^# *//' |
+    awk '{ print (NR == 1 ? "usage: " : "       ") $0 }' >&2
+  echo "(scripts/run_experiment.sh --help describes every option)" >&2
+  exit 2
+}
 
-PATH_NAME="" STRATEGY="" OUT="" DURATION="" PASSES="" RATE=1000 MODE=lockstep SEED=0 PARAMS="" QUIET=0
-COMPOSE=0
+PATH_NAME="" STRATEGY="" OUT="" DURATION="" PASSES="" RATE=1000 MODE=lockstep SEED=0
+PARAMS="" ROBOT="" TIME_SCALING="" QUIET=0 COMPOSE=0 FORCE=0 LIST=0
+need_value() {  # need_value <option> <remaining argument count> [<value>]
+  [[ $2 -ge 2 && -n "${3:-}" && "${3:-}" != --* ]] || usage_error "$1 needs a value"
+}
+is_number() { [[ $1 =~ ^([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?$ ]]; }
+is_integer() { [[ $1 =~ ^[0-9]+$ ]]; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
-    --path) PATH_NAME="${2:?}"; shift 2 ;;
-    --strategy) STRATEGY="${2:?}"; shift 2 ;;
-    --out) OUT="${2:?}"; shift 2 ;;
-    --duration) DURATION="${2:?}"; shift 2 ;;
-    --passes) PASSES="${2:?}"; shift 2 ;;
-    --rate) RATE="${2:?}"; shift 2 ;;
-    --mode) MODE="${2:?}"; shift 2 ;;
-    --seed) SEED="${2:?}"; shift 2 ;;
-    --params) PARAMS="${2:?}"; shift 2 ;;
+    --path|--strategy|--out|--duration|--passes|--rate|--mode|--seed|--params|--robot|\
+    --time-scaling)
+      need_value "$1" $# "${2:-}"
+      case "$1" in
+        --path) PATH_NAME="$2" ;;
+        --strategy) STRATEGY="$2" ;;
+        --out) OUT="$2" ;;
+        --duration) is_number "$2" || usage_error "--duration: '$2' is not a positive number of seconds"
+                    DURATION="$2" ;;
+        --passes) is_integer "$2" || usage_error "--passes: '$2' is not a whole number"
+                  PASSES="$2" ;;
+        --rate) is_number "$2" || usage_error "--rate: '$2' is not a positive number of Hz"
+                RATE="$2" ;;
+        --mode) MODE="$2" ;;
+        --seed) is_integer "$2" || usage_error "--seed: '$2' is not a whole number >= 0"
+                SEED="$2" ;;
+        --params) PARAMS="$2" ;;
+        --robot) ROBOT="$2" ;;
+        --time-scaling) [[ $2 == smooth || $2 == constant ]] ||
+                          usage_error "--time-scaling: must be smooth or constant, got '$2'"
+                        TIME_SCALING="$2" ;;
+      esac
+      shift 2 ;;
     --quiet) QUIET=1; shift ;;
     --compose) COMPOSE=1; shift ;;
-    -h|--help) usage ;;
-    *) echo "run_experiment: error: unknown option $1" >&2; usage ;;
+    --force) FORCE=1; shift ;;
+    --list) LIST=1; shift; break ;;
+    -h|--help) help; exit 0 ;;
+    *) usage_error "unknown option $1" ;;
   esac
 done
-[[ -n "$PATH_NAME" && -n "$STRATEGY" && -n "$OUT" ]] || {
-  echo "run_experiment: error: --path, --strategy and --out are required" >&2; usage; }
+if [[ $LIST == 0 ]]; then
+  [[ -n "$PATH_NAME" && -n "$STRATEGY" && -n "$OUT" ]] ||
+    usage_error "--path, --strategy and --out are required"
+fi
 
 say() { [[ $QUIET == 1 ]] || echo "$@"; }
 
@@ -56,17 +120,27 @@ fi
 rm -f "$SETUP_LOG"
 # shellcheck disable=SC1091
 source "$REPO/scripts/env.sh"
+if [[ $LIST == 1 ]]; then
+  exec python -m ompr_experiments.cli.catalog "$@"
+fi
 
-WORK="$(mktemp -d "${TMPDIR:-/tmp}/ompr_run.XXXXXX")"
+# Interrupted before any node runs: nothing to stop.
+trap 'exit 130' INT
+trap 'exit 143' TERM
 PREPARE=(python -m ompr_experiments.cli.prepare_run --path "$PATH_NAME" --strategy "$STRATEGY"
-         --out "$OUT" --rate "$RATE" --mode "$MODE" --seed "$SEED" --write "$WORK/run.yaml")
+         --out "$OUT" --rate "$RATE" --mode "$MODE" --seed "$SEED")
 [[ -n "$DURATION" ]] && PREPARE+=(--duration "$DURATION")
 [[ -n "$PASSES" ]] && PREPARE+=(--passes "$PASSES")
 [[ -n "$PARAMS" ]] && PREPARE+=(--params "$PARAMS")
-ASSIGNMENTS="$("${PREPARE[@]}")" || { rm -rf "$WORK"; exit 2; }
-eval "$ASSIGNMENTS"                      # ROBOT_FILE, GAINS_FILE, BAG_DIR
-PARAM_FILES=(--params-file "$WORK/run.yaml")
-[[ -n "$PARAMS" ]] && PARAM_FILES+=(--params-file "$(cd "$(dirname "$PARAMS")" && pwd)/$(basename "$PARAMS")")
+[[ -n "$ROBOT" ]] && PREPARE+=(--robot "$ROBOT")
+[[ -n "$TIME_SCALING" ]] && PREPARE+=(--time-scaling "$TIME_SCALING")
+[[ $FORCE == 1 ]] && PREPARE+=(--force)
+prepare_rc=0
+ASSIGNMENTS="$("${PREPARE[@]}")" || prepare_rc=$?
+[[ $prepare_rc == 0 ]] || exit $(( prepare_rc == 2 ? 2 : 1 ))
+eval "$ASSIGNMENTS"          # ROBOT_FILE GAINS_FILE BAG_DIR LOG_DIR RUN_PARAMS USER_PARAMS TIMING
+PARAM_FILES=(--params-file "$RUN_PARAMS")
+[[ -n "$USER_PARAMS" ]] && PARAM_FILES+=(--params-file "$USER_PARAMS")
 
 declare -A PACKAGE=([recorder]=ompr_experiments [trajectory_planner]=ompr_contour_ctrl
                     [serial_inverse_solver]=ompr_kinematics [servo_plant]=ompr_sim_plant
@@ -79,13 +153,16 @@ else
 fi
 NODES=(recorder trajectory_planner serial_inverse_solver "${LOOP[@]}")
 declare -A PID=() RC=() NODE_OF=()
-# bash >= 5.1: `wait -n -p` returns as soon as one node ends (no polling while the graph runs)
+# bash >= 5.1: `wait -n -p` returns as soon as one node (or the progress ticker) ends
 WAIT_N=0; (( BASH_VERSINFO[0] > 5 || (BASH_VERSINFO[0] == 5 && BASH_VERSINFO[1] >= 1) )) && WAIT_N=1
+GRACE=10          # s a running node gets to stop after SIGINT (the recorder closes the bag)
+GRACE_STARTING=2  # s for the nodes while the plant has not started (nothing to drain)
+STOPPING=0 ESCALATE=0 SIGNAL_RC="" TICKER=""
 
 start_node() {
   local name="$1"
   setsid ros2 run "${PACKAGE[$name]}" "$name" --ros-args "${PARAM_FILES[@]}" \
-    >"$WORK/$name.log" 2>&1 &
+    >"$LOG_DIR/$name.log" 2>&1 &
   PID[$name]=$!
   NODE_OF[$!]=$name
 }
@@ -95,63 +172,126 @@ alive() { [[ -n "${PID[$1]:-}" ]] && kill -0 "${PID[$1]}" 2>/dev/null; }
 reap() {  # collect the exit status of a node that has ended
   local name="$1" rc=0
   [[ -n "${RC[$name]:-}" || -z "${PID[$name]:-}" ]] && return 0
-  wait "${PID[$name]}" || rc=$?
+  { wait "${PID[$name]}"; } 2>/dev/null || rc=$?   # (no "Killed" line of bash's: see fail)
   RC[$name]=$rc
 }
 
 any_alive() { local name; for name in "$@"; do alive "$name" && return 0; done; return 1; }
 
-stop_nodes() {  # stop_nodes <node>...: SIGINT to the process group of every one of them at
-  # once, then SIGTERM to those still running after 10 s, then SIGKILL
-  local name signal waited left
+plant_started() { grep -q 'started at rest' "$LOG_DIR/$PLANT.log" 2>/dev/null; }
+
+status_text() {  # how a node's `ros2 run` ended: a signal (128 + N from a shell, 256 - N
+  # from ros2run's negative return code) or an exit status
+  local rc="$1" signal=0 name
+  if (( rc > 128 && rc <= 192 )); then signal=$((rc - 128))
+  elif (( rc > 192 && rc < 256 )); then signal=$((256 - rc)); fi
+  if (( signal > 0 )) && name="$(kill -l "$signal" 2>/dev/null)"; then
+    echo "was killed by SIG$name (exit status $rc)"
+  else
+    echo "exited with status $rc"
+  fi
+}
+
+stop_nodes() {  # stop_nodes <grace s> <node>...: SIGINT to the process group of every one
+  # of them at once, then SIGTERM to those still running after the grace time (at once
+  # after a second signal to this script), then SIGKILL after as long again
+  local grace="$1" name signal waited left; shift
   for signal in INT TERM KILL; do
     left=()
     for name in "$@"; do alive "$name" && left+=("$name"); done
     [[ ${#left[@]} -eq 0 ]] && break
     for name in "${left[@]}"; do kill "-$signal" -- "-${PID[$name]}" 2>/dev/null || true; done
-    for waited in $(seq 1 500); do any_alive "${left[@]}" || break; sleep 0.02; done
+    for ((waited = 0; waited < grace * 50; waited++)); do
+      any_alive "${left[@]}" || break
+      [[ $ESCALATE == 1 && $signal != KILL ]] && break
+      sleep 0.02
+    done
   done
   for name in "$@"; do reap "$name"; done
 }
 
-finish() {  # stop what still runs (the recorder last), keep the logs next to the bag
-  stop_nodes contour_controller serial_inverse_solver trajectory_planner "$PLANT"
-  stop_nodes recorder
-  mkdir -p "$BAG_DIR/logs"
-  cp "$WORK"/*.log "$WORK/run.yaml" "$BAG_DIR/logs/" 2>/dev/null || true
-  rm -rf "$WORK"
+finish() {  # stop what still runs, the recorder last (it closes the bag)
+  local grace=$GRACE
+  plant_started || grace=$GRACE_STARTING
+  [[ -n "$TICKER" ]] && { kill "$TICKER" 2>/dev/null || true; }
+  stop_nodes "$grace" contour_controller serial_inverse_solver trajectory_planner "$PLANT"
+  stop_nodes "$GRACE" recorder
 }
 
-on_signal() {
-  echo; echo "run_experiment: interrupted: stopping the graph, keeping the bag" >&2
-  finish; exit 130
+bag_written() { [[ -f "$BAG_DIR/metadata.yaml" ]] || compgen -G "$BAG_DIR/*.mcap" >/dev/null; }
+
+on_signal() {  # on_signal <INT|TERM> <exit status>
+  if [[ $STOPPING == 1 ]]; then          # a signal while stopping: no more grace
+    ESCALATE=1; SIGNAL_RC=$2; return
+  fi
+  STOPPING=1
+  [[ $QUIET == 1 ]] || echo
+  echo "run_experiment: SIG$1: stopping the graph (again to stop it at once)" >&2
+  finish
+  if bag_written; then
+    echo "run_experiment: interrupted: the bag in $BAG_DIR holds the run up to the signal" \
+         "(incomplete), logs in $LOG_DIR" >&2
+  else
+    echo "run_experiment: interrupted before the recorder wrote a bag; logs in $LOG_DIR" >&2
+  fi
+  exit "$2"
 }
-trap on_signal INT TERM
+trap 'on_signal INT 130' INT
+trap 'on_signal TERM 143' TERM
 
 fail() {  # fail <node> <text>
   [[ $QUIET == 1 ]] || echo
-  echo "run_experiment: error: node $1 $2; the other nodes were stopped, the bag at" \
-       "$BAG_DIR keeps what was recorded (logs in $BAG_DIR/logs/$1.log)" >&2
-  tail -n 5 "$WORK/$1.log" 2>/dev/null | sed 's/^/  | /' >&2 || true
+  STOPPING=1
   finish
+  local kept="no bag was written"
+  bag_written && kept="the bag at $BAG_DIR keeps what was recorded"
+  echo "run_experiment: error: node $1 $2; the other nodes were stopped, $kept" \
+       "(logs in $LOG_DIR/$1.log)" >&2
+  tail -n 5 "$LOG_DIR/$1.log" 2>/dev/null | sed 's/^/  | /' >&2 || true
   exit 1
 }
 
+TTY=0; [[ -t 1 && $QUIET == 0 ]] && TTY=1
+PROGRESS_PERIOD=10 LAST_LINE="" LAST_PRINT=$SECONDS
+progress() {  # the plant's latest progress line: redrawn on a terminal; on a pipe a new
+  # line for each new plant line (every 10 %), else every PROGRESS_PERIOD s
+  [[ $QUIET == 1 ]] && return 0
+  local line
+  line="$(grep -o 'step [0-9]*/[0-9]* ([0-9]* %).*' "$LOG_DIR/$PLANT.log" 2>/dev/null \
+          | tail -n 1 || true)"
+  if [[ $TTY == 1 ]]; then
+    [[ -n "$line" ]] && printf '\r  %s' "$line"
+    return 0
+  fi
+  if [[ -n "$line" && "$line" != "$LAST_LINE" ]] || (( SECONDS - LAST_PRINT >= PROGRESS_PERIOD )); then
+    if [[ -n "$line" ]]; then
+      echo "  $line"
+    elif plant_started; then
+      echo "  running (${SECONDS} s)"
+    else
+      echo "  starting the nodes (${SECONDS} s)"
+    fi
+    LAST_LINE="$line" LAST_PRINT=$SECONDS
+  fi
+}
+
 say "run_experiment: $PATH_NAME / $STRATEGY ($MODE, $RATE Hz, seed $SEED$([[ $COMPOSE == 1 ]] && echo ', composed')) -> $BAG_DIR"
+say "  timing: $TIMING"
+SECONDS=0
 
 # The recorder first, so that it holds every message from the first one on.
 start_node recorder
 for _ in $(seq 1 600); do
-  grep -q "recording .* topics to" "$WORK/recorder.log" 2>/dev/null && break
-  alive recorder || { reap recorder; fail recorder "exited with status ${RC[recorder]} at start"; }
+  grep -q "recording .* topics to" "$LOG_DIR/recorder.log" 2>/dev/null && break
+  alive recorder || { reap recorder; fail recorder "$(status_text "${RC[recorder]}") at start"; }
   sleep 0.05
 done
-grep -q "recording .* topics to" "$WORK/recorder.log" || fail recorder "did not start within 30 s"
+grep -q "recording .* topics to" "$LOG_DIR/recorder.log" || fail recorder "did not start within 30 s"
 for name in trajectory_planner serial_inverse_solver "${LOOP[@]}"; do
   start_node "$name"
 done
 
-TTY=0; [[ -t 1 && $QUIET == 0 ]] && TTY=1
+TICK=1; [[ $TTY == 1 ]] && TICK=0.2
 while :; do
   for name in "${NODES[@]}"; do
     alive "$name" && continue
@@ -163,28 +303,31 @@ while :; do
       # The plant notices the missing commands, brakes and stops by itself (recorded).
       for _ in $(seq 1 600); do alive servo_plant || break; sleep 0.05; done
     fi
-    fail "$name" "exited with status ${RC[$name]}"
+    fail "$name" "$(status_text "${RC[$name]}")"
   done
-  if [[ $TTY == 1 || $WAIT_N == 0 ]]; then
-    if [[ $TTY == 1 ]]; then
-      line="$(grep -o 'step [0-9]*/[0-9]* ([0-9]* %).*' "$WORK/$PLANT.log" 2>/dev/null \
-              | tail -n 1 || true)"
-      [[ -n "$line" ]] && printf '\r  %s' "$line"
-    fi
-    sleep 0.2
+  if [[ $WAIT_N == 0 ]]; then
+    progress
+    sleep "$TICK"
   else
-    # until the first node ends (its status kept for reap); a signal interrupts it (trap)
-    running=()
+    # until the first node or the ticker ends (a node's status is kept for reap); a signal
+    # interrupts the wait at once (trap)
+    [[ -n "$TICKER" ]] && kill -0 "$TICKER" 2>/dev/null || { sleep "$TICK" & TICKER=$!; }
+    running=("$TICKER")
     for name in "${NODES[@]}"; do alive "$name" && running+=("${PID[$name]}"); done
-    [[ ${#running[@]} -gt 0 ]] || continue
     ended="" ended_rc=0
-    wait -n -p ended "${running[@]}" || ended_rc=$?
-    [[ -n "$ended" && -n "${NODE_OF[$ended]:-}" ]] && RC[${NODE_OF[$ended]}]=$ended_rc
+    { wait -n -p ended "${running[@]}"; } 2>/dev/null || ended_rc=$?
+    if [[ "$ended" == "$TICKER" ]]; then
+      TICKER=""; progress
+    elif [[ -n "$ended" && -n "${NODE_OF[$ended]:-}" ]]; then
+      RC[${NODE_OF[$ended]}]=$ended_rc
+    fi
   fi
 done
 [[ $TTY == 1 ]] && echo
+STOPPING=1
 finish
 trap - INT TERM
+[[ -z "$SIGNAL_RC" ]] || exit "$SIGNAL_RC"
 
 bag_rc=0
 ros2 run ompr_experiments bag_tool report "$BAG_DIR" --brief || bag_rc=$?

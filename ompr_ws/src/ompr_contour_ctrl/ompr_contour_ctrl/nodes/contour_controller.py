@@ -36,6 +36,7 @@ FAULTS = FAULT_QOS
 # Every parameter the node declares (prepare_run checks parameter files against it before
 # any node starts; tests/node/test_unknown_parameters.py keeps it in sync).
 PARAMETER_NAMES = ('strategy', 'robot_file', 'gains_file', 'control_rate', 'wait_for_recorder')
+CONTROL_RATE_RANGE = (10.0, 20000.0)    # Hz, control_rate (prepare_run checks --rate)
 _AXIS_LIST = list(AXIS_NAMES)
 _STAMP_FIELDS = dict(STAMP_FIELDS, step_index=('step_index', 'u8', 1))
 _COMMAND_FIELDS = ('position_reference', 'compensation', 'velocity_feedforward',
@@ -60,7 +61,8 @@ class ContourControllerNode(Node):
             description='Controller gains YAML (empty: the package default)', read_only=True))
         self.declare_parameter('control_rate', 1000.0, ParameterDescriptor(
             description='Control rate in Hz; must equal the plant\'s', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=10.0, to_value=20000.0)]))
+            floating_point_range=[FloatingPointRange(from_value=CONTROL_RATE_RANGE[0],
+                                                    to_value=CONTROL_RATE_RANGE[1])]))
         self.declare_parameter('wait_for_recorder', False, ParameterDescriptor(
             description='Answer the first joint state only once a recorder subscribes to '
                         'both output topics (so the bag holds every command)',

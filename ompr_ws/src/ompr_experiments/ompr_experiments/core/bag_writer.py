@@ -106,12 +106,14 @@ class _Topic:
 
 
 def prepare_bag_directory(bag_dir):
-    """Create `bag_dir` (absolute path returned); refuse an existing non-empty directory."""
+    """Create `bag_dir` (absolute path returned); refuse an existing directory that holds
+    anything but an empty or a `logs/` folder (the run script's node logs)."""
     bag_dir = os.path.abspath(os.fspath(bag_dir))
     if os.path.exists(bag_dir):
         if not os.path.isdir(bag_dir):
             raise BagExistsError('bag output %s exists and is not a directory' % bag_dir)
-        if os.listdir(bag_dir):
+        if [e for e in os.listdir(bag_dir)
+                if not (e == 'logs' and os.path.isdir(os.path.join(bag_dir, e)))]:
             raise BagExistsError('bag directory %s already exists and is not empty: refusing to '
                                  'overwrite it (choose another output or remove it)' % bag_dir)
     os.makedirs(bag_dir, exist_ok=True)

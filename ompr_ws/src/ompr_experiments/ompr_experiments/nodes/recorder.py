@@ -6,7 +6,7 @@
 Records raw serialized messages (no decode / encode) of every topic of
 docs/architecture.md (parameter `topics`), with the receive and send timestamps of the
 middleware (rosbag2's rule: receive time from the node clock when use_sim_time is set),
-into the bag directory `output` (refused when it exists and is not empty). The run
+into the bag directory `output` (refused when it holds anything but logs/). The run
 description (ompr_msgs/RunDescription: strategy, path, robot file and its text, gains,
 seed, parameters, versions) is published latched on /ompr/run_description and stored in
 the bag, its main fields also in metadata.yaml's custom_data.
@@ -223,8 +223,8 @@ class Recorder(Node):
 
     def _configure(self):
         p = self._declare
-        output = p('output', '', 'bag directory to create (refused if it exists and is not '
-                   'empty); empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory')
+        output = p('output', '', 'bag directory to create (refused if it holds anything '
+                   'but logs/); empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory')
         topics = p('topics', list(DEFAULT_TOPIC_NAMES),
                    'topics to record; default: every topic of docs/architecture.md. A topic '
                    'outside that table is subscribed when a publisher appears (its type and '

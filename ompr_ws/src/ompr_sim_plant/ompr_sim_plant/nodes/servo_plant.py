@@ -77,6 +77,7 @@ PARAMETER_NAMES = ('robot_file', 'mode', 'control_rate', 'inner_steps', 'dynamic
                    'expected_subscribers', 'settle_time', 'stale_command_limit', 'brake_time',
                    'diagnostics_period', 'seed', 'mass_scale', 'mismatch_std') + \
     tuple(_ARRAY_OPTIONS)
+CONTROL_RATE_RANGE = (1.0, 20000.0)     # Hz, control_rate (prepare_run checks --rate)
 
 
 def _float_range(lo, hi):
@@ -192,7 +193,7 @@ class ServoPlantNode(Node):
                         "'realtime' (wall-clock period, latest command)", read_only=True))
         d('control_rate', 1000.0, ParameterDescriptor(
             description='Command/state exchange rate, Hz (a whole number of ns per period)',
-            read_only=True, floating_point_range=_float_range(1.0, 20000.0)))
+            read_only=True, floating_point_range=_float_range(*CONTROL_RATE_RANGE)))
         d('inner_steps', 5, ParameterDescriptor(
             description='Inner integration steps per control period', read_only=True,
             integer_range=_int_range(1, 200)))

@@ -283,7 +283,8 @@ def read_waypoints(file):
     """(waypoints (M, 2 or 3), row numbers) of a CSV file: x, y[, z] in m, one per row.
 
     Separators: comma, semicolon or white space; '#' starts a comment; one header row of
-    names is allowed. Raises PathParameterError('path', ...) naming the file and row.
+    names (no field a number) is allowed before the first waypoint. Raises
+    PathParameterError('path', ...) naming the file, the row and the rule.
     """
     path = pathlib.Path(str(file)).expanduser()
     _require(str(file) != '', 'path', 'csv: needs a file name (csv:FILE)')
@@ -301,7 +302,9 @@ def read_waypoints(file):
         try:
             values = [float(f) for f in fields]
         except ValueError:
-            _require(not rows and columns is None, 'path', "csv file '%s' row %d: not numbers: %r"
+            _require(not rows and columns is None and not any(map(_is_number, fields)),
+                     'path', "csv file '%s' row %d: not numbers: %r (a waypoint row is x, y[, "
+                     "z] in m; only one header row of names may come before the first)"
                      % (path, number, line))
             columns = len(fields)       # the header row
             continue
@@ -319,6 +322,14 @@ def read_waypoints(file):
     return np.array([v for _, v in rows], dtype=float), [n for n, _ in rows]
 
 
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _build_csv(g, surface):
     if g.get('waypoints') is not None:
         points = np.asarray(g['waypoints'], dtype=float)
@@ -330,18 +341,22 @@ def _build_csv(g, surface):
         _require(bool(np.all(np.isfinite(points))), 'path', 'waypoints contain NaN or inf')
     else:
         points, rows = read_waypoints(g['file'])
+    source = "csv file '%s'" % g['file'] if g.get('waypoints') is None else 'csv waypoints'
     tolerance = _finite(g['z_tolerance'], 'csv.z_tolerance')
     if points.shape[1] == 3:
         off = np.abs(points[:, 2] - surface.height(points[:, 0], points[:, 1]))
         worst = int(np.argmax(off))
-        _require(off[worst] <= tolerance, 'path', 'csv waypoint row %d: z = %.6g m is %.3g m off '
+        _require(off[worst] <= tolerance, 'path', '%s row %d: z = %.6g m is %.3g m off '
                  'the surface (csv.z_tolerance %.3g m)'
-                 % (rows[worst], points[worst, 2], off[worst], tolerance))
+                 % (source, rows[worst], points[worst, 2], off[worst], tolerance))
     xy = points[:, :2]
     chords = np.linalg.norm(np.diff(xy, axis=0), axis=1)
     bad = np.nonzero(chords <= 1e-9)[0]
-    _require(bad.size == 0, 'path', 'csv waypoints of rows %s and %s coincide'
-             % ((rows[bad[0]], rows[bad[0] + 1]) if bad.size else ('', '')))
+    if bad.size:
+        i = int(bad[0])
+        raise PathParameterError('path', '%s rows %d and %d coincide at (x, y) = (%.6g, '
+                                 '%.6g) m: consecutive waypoints must be more than 1e-9 m '
+                                 'apart' % (source, rows[i], rows[i + 1], xy[i, 0], xy[i, 1]))
     return curves.SplineCurve(xy), {'waypoints': points.tolist()}
 
 
