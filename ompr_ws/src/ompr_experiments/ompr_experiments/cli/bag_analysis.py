@@ -5,16 +5,15 @@ tool pose (/ompr/tool_pose) against the exact reference path rebuilt from the re
 task reference, independent of the controller's own estimate (/ompr/contour_error).
 """
 
-import contextlib
-import csv
 import json
 import math
 import os
 import sys
 
-import numpy as np
-
 from ompr_experiments.bag_reader import BagReadError, read_run
+from ompr_experiments.cli.bag_export import export, export_arguments
+from ompr_experiments.cli.bag_warnings import (completeness_warnings, paper_warnings,
+                                               print_warnings)
 from ompr_experiments.core import metrics, paper_results
 
 
@@ -67,6 +66,10 @@ def passes_line(m, limit=12):
 def report(args):
     data = _read('report', args.bag)
     m = metrics.run_metrics(data, os.path.abspath(args.bag))
+    warnings = completeness_warnings(args.bag, data)
+    print_warnings('report', warnings)
+    if warnings:
+        m['warnings'] = warnings
     if args.json:
         print(json.dumps(m, indent=2))
     elif args.brief:
@@ -129,7 +132,14 @@ def compare(args):
     entries = [metrics.run_metrics(run, os.path.abspath(bag))
                for run, bag in zip(runs, args.bags)]
     document = paper_results.results(entries, config['paper'])
+    warnings = ['%s: %s' % (bag, text) for bag, run in zip(args.bags, runs)
+                for text in completeness_warnings(bag, run)]
+    warnings += paper_warnings(list(zip(args.bags, runs)), config)
+    print_warnings('compare', warnings)
     table = paper_results.markdown_table(document)
+    if warnings:
+        document['warnings'] = warnings
+        table += '\n' + ''.join('- warning: %s\n' % text for text in warnings)
     if args.json_out:
         with open(args.json_out, 'w', encoding='utf-8') as stream:
             json.dump(document, stream, indent=2)
@@ -140,116 +150,6 @@ def compare(args):
         print(table, end='')
     if args.figures:
         _figures().paper_figures(runs, args.figures)
-    return 0
-
-
-# ------------------------------------------------------------------------------- export
-def export_arguments(parser):
-    parser.add_argument('bag', help='bag directory')
-    parser.add_argument('--out', required=True, help='directory for one CSV per topic')
-    parser.add_argument('--topics', nargs='*', help='topics to export (default: all of them)')
-
-
-def _flatten(prefix, value, row):
-    if hasattr(value, 'get_fields_and_field_types'):
-        for name in value.get_fields_and_field_types():
-            _flatten('%s.%s' % (prefix, name) if prefix else name, getattr(value, name), row)
-    elif isinstance(value, (str, bytes, bool, int, float)):
-        row[prefix] = value
-    else:
-        items = list(value)
-        if items and hasattr(items[0], 'get_fields_and_field_types'):
-            for i, item in enumerate(items):
-                _flatten('%s[%d]' % (prefix, i), item, row)
-        else:
-            for i, item in enumerate(items):
-                row['%s[%d]' % (prefix, i)] = item.item() if hasattr(item, 'item') else item
-
-
-def _write_csv(path, rows):
-    """Write dict rows with the first row's keys as the CSV columns; the row count."""
-    count, writer = 0, None
-    with open(path, 'w', newline='', encoding='utf-8') as stream:
-        for row in rows:
-            if writer is None:
-                writer = csv.DictWriter(stream, fieldnames=list(row))
-                writer.writeheader()
-            writer.writerow(row)
-            count += 1
-    return count
-
-
-def _sample_rows(samples, names):
-    """Per-sample rows of a reference trajectory (TaskSamples/JointSamples), one at a time."""
-    for k in range(samples.sample_count):
-        row = {'time': float(samples.time[k])}
-        for field, labels in names:
-            values = np.atleast_1d(getattr(samples, field)[k])
-            for label, value in zip(labels, values):
-                row['%s.%s' % (field, label)] = float(value)
-        yield row
-
-
-def _csv_name(out, topic):
-    return os.path.join(out, topic.strip('/').replace('/', '__') + '.csv')
-
-
-def export(args):
-    """One CSV per topic, written as the bag is read (log-time order): a row per message
-    (log_time_ns, then the message's flattened fields; the columns are the first
-    message's), a row per sample for the task and joint references (the last one)."""
-    from ompr_experiments.bag_reader import TYPES, iter_messages
-    from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
-    from ompr_kinematics.core.robot_model import AXIS_NAMES
-    try:
-        messages = iter_messages(args.bag, args.topics or sorted(TYPES))
-    except BagReadError as error:
-        return _fail('export', error)
-    os.makedirs(args.out, exist_ok=True)
-    xyz = ('x', 'y', 'z')
-    task_fields = [(f, xyz) for f in ('position', 'velocity', 'acceleration', 'tangent',
-                                      'normal', 'binormal', 'surface_normal')]
-    task_fields.append(('curvature_radius', ('m',)))
-    joint_fields = [(f, AXIS_NAMES) for f in ('position', 'velocity', 'acceleration')]
-    joint_fields += [('platform_position', xyz), ('up_length', ('m',)),
-                     ('jacobian_condition', ('1',))]
-    references = {'/ompr/task_reference': (msg_to_task_samples, task_fields),
-                  '/ompr/joint_reference': (msg_to_joint_samples, joint_fields)}
-    latest = {}                     # reference topic -> its last message
-    writers, counts = {}, {}        # topic -> csv.DictWriter, rows written
-    with contextlib.ExitStack() as files:
-        try:
-            for topic, log_time, message in messages:
-                if topic in references:
-                    latest[topic] = message
-                    continue
-                row = {'log_time_ns': log_time}
-                _flatten('', message, row)
-                writer = writers.get(topic)
-                if writer is None:
-                    stream = files.enter_context(open(_csv_name(args.out, topic), 'w',
-                                                      newline='', encoding='utf-8'))
-                    writer = writers[topic] = csv.DictWriter(stream, fieldnames=list(row))
-                    writer.writeheader()
-                    counts[topic] = 0
-                try:
-                    writer.writerow(row)
-                except ValueError:
-                    extra = [key for key in row if key not in writer.fieldnames]
-                    raise BagReadError(
-                        '%s: the message at log time %d ns has fields the first one has not '
-                        '(%s); the CSV columns are the first message\'s'
-                        % (topic, log_time, ', '.join(extra))) from None
-                counts[topic] += 1
-        except BagReadError as error:
-            return _fail('export', '%s (the CSV files in %s are incomplete)'
-                         % (error, args.out))
-    for topic, message in latest.items():
-        convert, fields = references[topic]
-        counts[topic] = _write_csv(_csv_name(args.out, topic),
-                                   _sample_rows(convert(message), fields))
-    for topic in sorted(counts):
-        print('%s: %d rows -> %s' % (topic, counts[topic], _csv_name(args.out, topic)))
     return 0
 
 
@@ -295,10 +195,34 @@ def surface(args):
     if args.json:
         print(json.dumps(out, indent=2, default=float))
     else:
-        for key, value in out.items():
-            if isinstance(value, (int, float, str)):
-                print('%-32s %s' % (key, value))
+        print(surface_text(out))
     return 0
+
+
+def surface_text(out):
+    """The text report of `bag_tool surface`: every figure of the JSON one, nested ones
+    under dotted names (error.rms_nm, error.pv_nm, error.msf_rms_nm, ...), the surface
+    error first."""
+    rows = []
+
+    def walk(prefix, value):
+        if isinstance(value, dict):
+            for key, item in value.items():
+                walk('%s.%s' % (prefix, key) if prefix else key, item)
+        elif isinstance(value, (list, tuple)):
+            if all(isinstance(v, (int, float)) or v is None for v in value):
+                rows.append((prefix, ', '.join('-' if v is None else '%.6g' % v
+                                               for v in value)))
+        elif isinstance(value, bool) or value is None or isinstance(value, str):
+            rows.append((prefix, '-' if value is None else str(value)))
+        elif isinstance(value, (int, float)):
+            rows.append((prefix, '%.6g' % value))
+    e = out['error']
+    head = ('surface error in the clear aperture: RMS %.4g nm, PV %.4g nm, MSF RMS %.4g nm '
+            '(band %g-%g mm)' % (e['rms_nm'], e['pv_nm'], e['msf_rms_nm'],
+                                 e['msf_band_m'][0] * 1e3, e['msf_band_m'][1] * 1e3))
+    walk('', {k: v for k, v in out.items() if k != 'maps'})
+    return '\n'.join([head] + ['%-32s %s' % row for row in rows])
 
 
 SUBCOMMANDS = [
@@ -308,7 +232,8 @@ SUBCOMMANDS = [
      plot_arguments, plot),
     ('compare', "the results table of several runs beside the paper's figures",
      compare_arguments, compare),
-    ('export', 'one CSV per topic', export_arguments, export),
+    ('export', 'one CSV per topic of the bag (every topic, or --topics)', export_arguments,
+     export),
     ('surface', 'material removal map and surface error (RMS, PV, mid-spatial ripple)',
      surface_arguments, surface),
 ]

@@ -38,26 +38,13 @@ import time
 import yaml
 
 
-def node_parameters(run, user):
-    """{node: merged parameters}: the user's /** section, the run's values, the user's
-    node section (the precedence of the graph's two --params-file arguments)."""
-    out = {}
-    for node, values in run.items():
-        merged = dict(user.get('**', {}))
-        merged.update(values)
-        merged.update(user.get(node, {}))
-        out[node] = merged
-    return out
-
-
 def prepare_batch(path, strategy, out, **options):
     """(per-node parameters, prepare_run.prepare's result) of a batch run given
     run_experiment.sh's options (prepare_run.run_options names), checked by prepare_run
     exactly as for the graph (RunConfigError naming the problem); mode is lockstep."""
-    from ompr_experiments.cli.prepare_run import load_parameter_file, prepare, run_options
+    from ompr_experiments.cli.prepare_run import node_parameters, prepare, run_options
     prepared = prepare(run_options(path, strategy, out, mode='lockstep', **options))
-    params = options.get('params')
-    user = load_parameter_file(params) if params else {}
+    user = prepared['user']
     # (the per-node parameter type and range check of the merged values goes here)
     run = dict(prepared['run'])
     run.pop('recorder', None)

@@ -12,7 +12,8 @@ will sample it, including a CSV file's waypoints, and the output directory); eve
 problem is reported naming the option, file, key, value and the rule, with exit status 2,
 and nothing is written then. On success it creates DIR and DIR/logs (after removing a
 previous run's output with --force), writes the parameter file of the run's nodes
-(default DIR/logs/run.yaml) and prints shell assignments (ROBOT_FILE=..., BAG_DIR=...,
+(default DIR/logs/run.yaml) and every node's merged parameters (DIR/logs/parameters.yaml,
+stored in the bag by the recorder), and prints shell assignments (ROBOT_FILE=..., BAG_DIR=...,
 TIMING=...) for the script.
 
 Timing: the paper's paths (line, arc, spiral) run as in the paper's experiment matrix
@@ -39,13 +40,15 @@ from ompr_contour_ctrl.core.trajectories import (TIMING_PARAMS, PathParameterErr
                                                  automatic_duration, build_path, plan,
                                                  resolve_spec)
 from ompr_contour_ctrl.nodes.trajectory_planner import parameter_names
-from ompr_experiments.cli.run_output import OutputError, check_output, create_output
+from ompr_experiments.cli.run_output import (LOGS_DIR, OutputError, check_output,
+                                             create_output)
 from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file, load_robot
 
 GRAPH_NODES = ('trajectory_planner', 'serial_inverse_solver', 'servo_plant',
                'contour_controller', 'recorder')
 ROBOT_NODES = ('serial_inverse_solver', 'servo_plant', 'contour_controller', 'recorder')
 MODES = ('lockstep', 'realtime')
+PARAMETERS_FILE = 'parameters.yaml'     # in DIR/logs: every node's merged parameters (bag)
 MAX_SEED = 2 ** 32 - 1                  # the nodes' seed range
 OPTION_DEFAULTS = dict(duration=None, passes=None, rate=1000.0, mode='lockstep', seed=0,
                        params=None, robot=None, time_scaling=None, force=False)
@@ -117,6 +120,18 @@ def _merged(params, node):
     merged = dict(params.get('**', {}))
     merged.update(params.get(node, {}))
     return merged
+
+
+def node_parameters(run, user):
+    """{node: merged parameters}: the user's /** section, the run's values, the user's
+    node section (the precedence of the graph's two --params-file arguments)."""
+    out = {}
+    for node, values in run.items():
+        merged = dict(user.get('**', {}))
+        merged.update(values)
+        merged.update(user.get(node, {}))
+        out[node] = merged
+    return out
 
 
 def _given_by(user, source, node, key):
@@ -391,11 +406,12 @@ def prepare(options):
         # rate; the other nodes work on step indices and need no clock subscription.
         'recorder': dict(robot, use_sim_time=True, output=out, strategy=options.strategy,
                          path=path, mode=options.mode, seed=int(options.seed),
-                         control_rate=float(options.rate), gains_file=gains_file),
+                         control_rate=float(options.rate), gains_file=gains_file,
+                         parameters_file=os.path.join(out, LOGS_DIR, PARAMETERS_FILE)),
     }
     _check_option_conflicts(run, user, options.params)
     return {'run': run, 'robot_file': robot_file, 'gains_file': gains_file, 'out': out,
-            'removals': removals, 'timing': timing, 'plan': reference}
+            'removals': removals, 'timing': timing, 'plan': reference, 'user': user}
 
 
 def build_parser():
@@ -430,10 +446,14 @@ def main(argv=None):
         print('run_experiment: error: %s' % error, file=sys.stderr)
         return 2
     out = prepared['out']
-    write = options.write or os.path.join(out, 'logs', 'run.yaml')
-    with open(write, 'w', encoding='utf-8') as stream:
-        yaml.safe_dump({node: {'ros__parameters': values}
-                        for node, values in prepared['run'].items()}, stream, sort_keys=False)
+    write = options.write or os.path.join(out, LOGS_DIR, 'run.yaml')
+    run = prepared['run']
+    for path, nodes in ((write, run),
+                        (run['recorder']['parameters_file'],
+                         node_parameters(run, prepared['user']))):
+        with open(path, 'w', encoding='utf-8') as stream:
+            yaml.safe_dump({node: {'ros__parameters': values} for node, values in nodes.items()},
+                           stream, sort_keys=False)
     params = os.path.abspath(options.params) if options.params else ''
     for name, value in (('ROBOT_FILE', prepared['robot_file']),
                         ('GAINS_FILE', prepared['gains_file']), ('BAG_DIR', out),
