@@ -220,7 +220,9 @@ finish() {  # stop what still runs, the recorder last (it closes the bag)
 
 bag_written() { [[ -f "$BAG_DIR/metadata.yaml" ]] || compgen -G "$BAG_DIR/*.mcap" >/dev/null; }
 
+exec {STDERR}>&2     # the script's stderr (a trap may run inside a `2>/dev/null` wait)
 on_signal() {  # on_signal <INT|TERM> <exit status>
+  exec 2>&"$STDERR"
   if [[ $STOPPING == 1 ]]; then          # a signal while stopping: no more grace
     ESCALATE=1; SIGNAL_RC=$2; return
   fi

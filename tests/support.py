@@ -63,3 +63,85 @@ class DomainPool:
 
     def close(self):
         self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+RUN_EXPERIMENT = REPO / 'scripts' / 'run_experiment.sh'
+LIVE_SCRIPT_RUNS = []           # stopped by tests/e2e/conftest.py after each test
+
+
+class ScriptRun:
+    """scripts/run_experiment.sh in the background (its own TMPDIR under `tmp`), stopped
+    after the test if still running. `log(node)` reads --out/logs/<node>.log as it is
+    written; `quiet=False` keeps the script's progress output."""
+
+    def __init__(self, tmp, *args, domain=None, stop_after_test=True, quiet=True):
+        import signal  # noqa: F401  (kill_node)
+        self.work = tmp / 'work'
+        self.work.mkdir(exist_ok=True)
+        args = [str(a) for a in args]
+        self.out = pathlib.Path(args[args.index('--out') + 1]) if '--out' in args else None
+        env = dict(os.environ, TMPDIR=str(self.work))
+        if domain is not None:
+            env['ROS_DOMAIN_ID'] = str(domain)
+        self.process = subprocess.Popen([str(RUN_EXPERIMENT), *args]
+                                        + (['--quiet'] if quiet else []),
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                        text=True, env=env)
+        if stop_after_test:
+            LIVE_SCRIPT_RUNS.append(self)
+
+    def log(self, node):
+        path = self.out / 'logs' / (node + '.log') if self.out is not None else None
+        if path is not None and path.exists():
+            return path.read_text(errors='replace')
+        return ''
+
+    def wait_for(self, node, text, timeout=120.0):
+        import time
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log(node):
+                return True
+            if self.process.poll() is not None:
+                return False
+            time.sleep(0.05)
+        return False
+
+    def node_processes(self, node):
+        try:
+            children = psutil.Process(self.process.pid).children(recursive=True)
+        except psutil.NoSuchProcess:
+            return []
+        out = []
+        for child in children:
+            try:
+                if any(part.endswith('/' + node) or part == node for part in child.cmdline()):
+                    out.append(child)
+            except psutil.NoSuchProcess:
+                continue
+        return out
+
+    def kill_node(self, node):
+        """SIGKILL the node's process group (what a crash of its whole process tree does)."""
+        import signal
+        groups = {os.getpgid(p.pid) for p in self.node_processes(node)}
+        assert groups, 'no process of %s found' % node
+        for group in groups:
+            os.killpg(group, signal.SIGKILL)
+
+    def finish(self, timeout=240):
+        out, err = self.process.communicate(timeout=timeout)
+        return self.process.returncode, out, err
+
+
+def stop_script_runs():
+    """Stop the ScriptRuns a test left running (SIGTERM to the script, which stops its
+    nodes), so that no graph outlives its test."""
+    while LIVE_SCRIPT_RUNS:
+        run = LIVE_SCRIPT_RUNS.pop()
+        if run.process.poll() is None:
+            run.process.terminate()
+            try:
+                run.process.communicate(timeout=60)
+            except subprocess.TimeoutExpired:
+                run.process.kill()

@@ -19,17 +19,16 @@ runs both at once, each in a ROS domain of its own, a thread per run killing its
 
 import math
 import os
-import signal
 import subprocess
 import time
 
 import numpy as np
-import psutil
 import pytest
 import yaml
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
 from support import REPO, DomainPool
+from support import ScriptRun as Run
 
 pytestmark = pytest.mark.e2e
 
@@ -47,82 +46,6 @@ def write_params(path, planner=None, **nodes):
 
 def short_arc(duration):
     return {'arc.sweep': 2.0 * math.pi * duration / 20.0, 'duration': duration}
-
-
-_LIVE_RUNS = []
-
-
-@pytest.fixture(autouse=True)
-def _stop_left_runs():
-    """A test that fails while its run is going stops the run (SIGTERM to the script,
-    which stops its nodes), so that no graph outlives its test."""
-    yield
-    while _LIVE_RUNS:
-        run = _LIVE_RUNS.pop()
-        if run.process.poll() is None:
-            run.process.terminate()
-            try:
-                run.process.communicate(timeout=60)
-            except subprocess.TimeoutExpired:
-                run.process.kill()
-
-
-class Run:
-    """scripts/run_experiment.sh in the background, its work directory under `tmp`."""
-
-    def __init__(self, tmp, *args, domain=None, stop_after_test=True):
-        self.work = tmp / 'work'
-        self.work.mkdir(exist_ok=True)
-        env = dict(os.environ, TMPDIR=str(self.work))
-        if domain is not None:
-            env['ROS_DOMAIN_ID'] = str(domain)
-        self.process = subprocess.Popen([str(SCRIPT), *map(str, args), '--quiet'],
-                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                        text=True, env=env)
-        if stop_after_test:
-            _LIVE_RUNS.append(self)
-
-    def log(self, node):
-        for folder in self.work.glob('ompr_run.*'):
-            path = folder / (node + '.log')
-            if path.exists():
-                return path.read_text(errors='replace')
-        return ''
-
-    def wait_for(self, node, text, timeout=120.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.log(node):
-                return True
-            if self.process.poll() is not None:
-                return False
-            time.sleep(0.05)
-        return False
-
-    def node_processes(self, node):
-        try:
-            children = psutil.Process(self.process.pid).children(recursive=True)
-        except psutil.NoSuchProcess:
-            return []
-        out = []
-        for child in children:
-            try:
-                if any(part.endswith('/' + node) or part == node for part in child.cmdline()):
-                    out.append(child)
-            except psutil.NoSuchProcess:
-                continue
-        return out
-
-    def kill_node(self, node):
-        """SIGKILL the node's process group (what a crash of its whole process tree does)."""
-        groups = {os.getpgid(p.pid) for p in self.node_processes(node)}
-        assert groups, 'no process of %s found' % node
-        for group in groups:
-            os.killpg(group, signal.SIGKILL)
-
-    def finish(self, timeout=240):
-        out, err = self.process.communicate(timeout=timeout)
-        return self.process.returncode, out, err
 
 
 def bag_tool(*args, timeout=120):
@@ -182,7 +105,7 @@ def test_controller_killed_mid_run_plant_brakes_script_names_it_bag_readable(kil
     reached, output, code, out, err, bag = killed_runs['contour_controller'].result(600)
     assert reached, output
     assert code == 1, out + err
-    assert 'node contour_controller exited' in err
+    assert 'node contour_controller was killed by SIGKILL (exit status' in err
     plant_log = (bag / 'logs' / 'servo_plant.log').read_text()
     assert 'command_timeout' in plant_log and 'braked to rest at step' in plant_log
     assert 'run stopped' in plant_log
@@ -202,7 +125,7 @@ def test_recorder_killed_run_flagged_failed_partial_bag_repairable(killed_runs):
     reached, output, code, out, err, bag = killed_runs['recorder'].result(600)
     assert reached, output
     assert code == 1, out + err
-    assert 'node recorder exited' in err
+    assert 'node recorder was killed by SIGKILL (exit status' in err
     assert bag_tool('report', bag).returncode != 0 or not (bag / 'metadata.yaml').exists() \
         or counts(bag).get('/joint_states', 0) < 4500
     repaired = bag_tool('repair', bag)

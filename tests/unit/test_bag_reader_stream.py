@@ -461,7 +461,7 @@ def test_export_of_one_topic_and_bad_requests(messy_bag, tmp_path, capsys):
     assert code == 0, printed.err
     assert os.listdir(tmp_path / 'one') == ['ompr__tool_pose.csv']
     code, printed = _export(messy_bag, tmp_path / 'x', capsys, '--topics', '/ompr/nothing')
-    assert code == 1 and 'no message type known for /ompr/nothing' in printed.err
+    assert code == 1 and 'the bag has no topic /ompr/nothing' in printed.err
     code, printed = _export(tmp_path / 'nowhere', tmp_path / 'y', capsys)
     assert code == 1 and 'does not exist' in printed.err
     bag = Bag(tmp_path / 'widths')                        # a later state has more joints

@@ -139,9 +139,9 @@ def _check_memory(steps, args):
 class _Progress:
     """Progress of the loop: redrawn on a terminal, a line per 10 % on a pipe or in CI."""
 
-    def __init__(self, steps, quiet, stream=sys.stderr):
-        self.steps, self.quiet, self.stream = steps, quiet, stream
-        self.tty = stream.isatty()
+    def __init__(self, steps, quiet, stream=None):
+        self.steps, self.quiet, self.stream = steps, quiet, stream or sys.stderr
+        self.tty = self.stream.isatty()
         self.started = time.monotonic()
         self.fraction = 0.0
 

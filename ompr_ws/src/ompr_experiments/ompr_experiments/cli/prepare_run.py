@@ -292,8 +292,9 @@ def _describe(error, planner, options, where):
         if name == key and getattr(options, option) is not None:
             return '--%s %s: %s' % (option.replace('_', '-'), getattr(options, option),
                                     error.reason)
-    if name == 'path':
-        return '--path %s: %s' % (options.path, error.reason)
+    if name == 'path':                 # (a csv file's problem names the file)
+        return '--path%s: %s' % ('' if options.path.startswith('csv:') else ' ' + options.path,
+                                 error.reason)
     if where['file'] and name in planner:
         return '%s: %r: %s' % (where['given'](name), planner[name], error.reason)
     return '--path %s: parameter %s: %s' % (options.path, name, error.reason)
