@@ -14,7 +14,12 @@
 # their own (a free id, held with the tests' lock files /tmp/ompr_ros_domain_ID.lock, never
 # env.sh's shared default 77), so another graph on the machine cannot cross-talk with them;
 # --domain ID chooses one. --compose: every run with the plant and the controller in one
-# process (run_experiment.sh --compose: the same bags and results, faster).
+# process (run_experiment.sh --compose: the same bags and results, faster). The runs use
+# the matrix's timing (a smooth start and stop, as run_experiment.sh's default for these
+# paths); the --quick runs are shorter than the paper's, and `bag_tool compare` says so
+# beside the table. Bad options: exit 2 (the first run's check names them). Ctrl-C or
+# SIGTERM stops the run going on (its bag is kept, marked incomplete) and the matrix:
+# exit 130 / 143, the bags of the finished runs kept.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -27,7 +32,7 @@ while [[ $# -gt 0 ]]; do
     --seed) SEED="${2:?}"; shift 2 ;;
     --domain) DOMAIN="${2:?}"; shift 2 ;;
     --compose) COMPOSE=(--compose); shift ;;
-    -h|--help) sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_paper_experiments: error: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -67,20 +72,41 @@ mapfile -t RUNS < <(python -m ompr_experiments.paper plan --config "$CONFIG" \
 
 started=$SECONDS
 n=0
+CHILD="" INTERRUPTED=""
+# A signal stops the run going on (run_experiment.sh stops its graph and keeps its bag);
+# SIGTERM for both: a background job of a script starts with SIGINT ignored.
+trap 'INTERRUPTED=130; [[ -z $CHILD ]] || kill -TERM "$CHILD" 2>/dev/null || true' INT
+trap 'INTERRUPTED=143; [[ -z $CHILD ]] || kill -TERM "$CHILD" 2>/dev/null || true' TERM
 for run in "${RUNS[@]}"; do
   read -r path strategy params <<<"$run"
   n=$((n + 1))
   printf '[%d/%d] %-6s %-6s ' "$n" "${#RUNS[@]}" "$path" "$strategy"
   t0=$SECONDS
-  if ! "$REPO/scripts/run_experiment.sh" --path "$path" --strategy "$strategy" \
-        --out "$OUT/bags/${path}_${strategy}" --rate "$RATE" --seed "$SEED" \
-        --params "$params" --quiet "${COMPOSE[@]}" >"$OUT/bags/${path}_${strategy}.log" 2>&1; then
-    echo "FAILED"
-    cat "$OUT/bags/${path}_${strategy}.log" >&2
-    exit 1
+  log="$OUT/bags/${path}_${strategy}.log"
+  "$REPO/scripts/run_experiment.sh" --path "$path" --strategy "$strategy" \
+    --out "$OUT/bags/${path}_${strategy}" --rate "$RATE" --seed "$SEED" \
+    --params "$params" --quiet "${COMPOSE[@]}" >"$log" 2>&1 &
+  CHILD=$!
+  rc=0
+  while :; do                           # (a trapped signal interrupts wait: wait again)
+    wait "$CHILD" && rc=0 || rc=$?
+    kill -0 "$CHILD" 2>/dev/null || break
+  done
+  CHILD=""
+  if [[ -n $INTERRUPTED || $rc == 130 || $rc == 143 ]]; then
+    echo "interrupted"
+    echo "run_paper_experiments: interrupted: the bags of the runs before are kept;" \
+         "$OUT/bags/${path}_${strategy} holds the interrupted run (incomplete)" >&2
+    exit "${INTERRUPTED:-$rc}"
   fi
-  echo "$(tail -n 1 "$OUT/bags/${path}_${strategy}.log")  ($((SECONDS - t0)) s)"
+  if [[ $rc != 0 ]]; then
+    echo "FAILED"
+    cat "$log" >&2
+    exit $(( rc == 2 ? 2 : 1 ))
+  fi
+  echo "$(tail -n 1 "$log")  ($((SECONDS - t0)) s)"
 done
+trap - INT TERM
 
 ros2 run ompr_experiments bag_tool compare "$OUT"/bags/*_*/ --config "$CONFIG" \
   --json "$OUT/results.json" --markdown "$OUT/results.md" --figures "$OUT/figures"
