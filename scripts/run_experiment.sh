@@ -113,6 +113,10 @@ fi
 
 say() { [[ $QUIET == 1 ]] || echo "$@"; }
 
+# Interrupted before any node runs: nothing to stop (bash runs these once the command in
+# the foreground has ended).
+trap 'exit 130' INT
+trap 'exit 143' TERM
 SETUP_LOG="$(mktemp)"
 if ! "$REPO/scripts/setup.sh" >"$SETUP_LOG" 2>&1; then
   cat "$SETUP_LOG" >&2; rm -f "$SETUP_LOG"; exit 1
@@ -124,9 +128,6 @@ if [[ $LIST == 1 ]]; then
   exec python -m ompr_experiments.cli.catalog "$@"
 fi
 
-# Interrupted before any node runs: nothing to stop.
-trap 'exit 130' INT
-trap 'exit 143' TERM
 PREPARE=(python -m ompr_experiments.cli.prepare_run --path "$PATH_NAME" --strategy "$STRATEGY"
          --out "$OUT" --rate "$RATE" --mode "$MODE" --seed "$SEED")
 [[ -n "$DURATION" ]] && PREPARE+=(--duration "$DURATION")
@@ -137,7 +138,7 @@ PREPARE=(python -m ompr_experiments.cli.prepare_run --path "$PATH_NAME" --strate
 [[ $FORCE == 1 ]] && PREPARE+=(--force)
 prepare_rc=0
 ASSIGNMENTS="$("${PREPARE[@]}")" || prepare_rc=$?
-[[ $prepare_rc == 0 ]] || exit $(( prepare_rc == 2 ? 2 : 1 ))
+[[ $prepare_rc == 0 ]] || exit $(( prepare_rc == 2 || prepare_rc == 130 ? prepare_rc : 1 ))
 eval "$ASSIGNMENTS"          # ROBOT_FILE GAINS_FILE BAG_DIR LOG_DIR RUN_PARAMS USER_PARAMS TIMING
 PARAM_FILES=(--params-file "$RUN_PARAMS")
 [[ -n "$USER_PARAMS" ]] && PARAM_FILES+=(--params-file "$USER_PARAMS")

@@ -5,8 +5,13 @@
     ros2 run ompr_experiments bag_tool report <bag> [--json|--brief]
     ros2 run ompr_experiments bag_tool plot <bag>... --out DIR
     ros2 run ompr_experiments bag_tool compare <bag>... [--json F] [--markdown F] [--figures D]
-    ros2 run ompr_experiments bag_tool export <bag> --out DIR
-    ros2 run ompr_experiments bag_tool surface <bag> [--fwhm M] [--figure PNG]
+    ros2 run ompr_experiments bag_tool export <bag> --out DIR [--topics T...]
+    ros2 run ompr_experiments bag_tool surface <bag> [--fwhm M] [--figure PNG] [--json]
+
+report and compare warn on stderr when a bag does not hold a whole run (interrupted, a
+node failed, a killed or repaired recording), compare also when a run beside the paper's
+figures is not the paper's experiment (cli/bag_warnings.py); export writes every topic of
+the bag (cli/bag_export.py).
 
 Subcommands are registered in SUBCOMMANDS: each is a module-level (name, help,
 add_arguments(parser), run(args) -> exit code) entry, so further ones (report, plot,
