@@ -371,7 +371,8 @@ def _robot_and_gains(options, user, source):
 def prepare(options):
     """Validate everything; return a dict: run (the per-node parameters of the run),
     robot_file, gains_file, out (absolute), removals (what --force removes from out),
-    timing (text), plan (the reference as the planner samples it). RunConfigError."""
+    timing (text), plan (the reference as the planner samples it), user (the --params
+    file's {node: parameters}). RunConfigError naming option, file, key, value and rule."""
     _check_options(options)
     path = _path_option(options.path)
     try:
