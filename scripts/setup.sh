@@ -106,4 +106,44 @@ if [[ -n "${OMPR_FORCE_BUILD:-}" || ! -f "$WS/install/setup.bash" || \
 else
   step "workspace already built (no source change)"
 fi
+# --- 5. the viewer tests: Debian's chromium and the node packages of tests/js ----------------
+# (tests/unit/test_viewer_bags.py decodes bags with Foxglove's own libraries, and
+# tests/e2e/test_html_report.py opens the HTML report in headless chromium.)
+is_debian() { grep -qs '^ID=debian' /etc/os-release; }
+if ! command -v chromium >/dev/null 2>&1; then
+  if [[ $(id -u) == 0 ]] && is_debian; then
+    CHROMIUM="$(sed -n 's/^chromium=//p' "$REPO/requirements/apt.txt")"
+    step "installing Debian's chromium $CHROMIUM (browser tests of bag_tool html)"
+    apt-get update -qq
+    if apt-cache madison chromium | grep -qF " $CHROMIUM "; then
+      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+        "chromium=$CHROMIUM" > /dev/null
+    else
+      echo "[setup] chromium $CHROMIUM is no longer in the archive: installing" \
+           "$(apt-cache policy chromium | sed -n 's/ *Candidate: //p')" >&2
+      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+        chromium > /dev/null
+    fi
+  else
+    echo "[setup] warning: no chromium (and not root on Debian): the browser test of the" \
+         "HTML report fails; install chromium or point OMPR_CHROMIUM at a Chromium binary" >&2
+  fi
+fi
+if ! command -v npm >/dev/null 2>&1 && [[ $(id -u) == 0 ]] && is_debian; then
+  step "installing Debian's nodejs and npm (the viewer tests' node side)"
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends nodejs npm \
+    > /dev/null
+fi
+JS="$REPO/tests/js"
+if command -v npm >/dev/null 2>&1; then
+  JS_HASH="$(hash_of "$JS/package.json" "$JS/package-lock.json")"
+  if [[ ! -d "$JS/node_modules" || "$(cat "$STAMPS/npm" 2>/dev/null || true)" != "$JS_HASH" ]]; then
+    step "installing the pinned node packages of tests/js (npm ci)"
+    (cd "$JS" && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error > /dev/null)
+    echo "$JS_HASH" > "$STAMPS/npm"
+  fi
+else
+  echo "[setup] warning: no npm: the viewer tests that run node fail" >&2
+fi
 step "done: source scripts/env.sh to use the workspace"

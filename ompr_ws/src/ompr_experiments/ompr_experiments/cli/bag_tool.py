@@ -19,6 +19,7 @@ import json
 import sys
 
 from ompr_experiments.cli import bag_analysis
+from ompr_experiments.cli import bag_viewers      # annotate, html
 from ompr_experiments.core import bag_info, repair
 
 
@@ -62,6 +63,7 @@ SUBCOMMANDS = [
      'damaged recording', _repair_arguments, _repair),
 ]
 SUBCOMMANDS += bag_analysis.SUBCOMMANDS
+SUBCOMMANDS += bag_viewers.SUBCOMMANDS
 
 
 def strip_ros_args(argv):

@@ -8,6 +8,8 @@ core.message_codec from their ros2msg schemas:
   /joint_states, /ompr/tool_pose, /ompr/tool_twist            (states 0..K)
   /ompr/servo_command, /ompr/contour_error                    (commands 0..K-1)
   /ompr/run_description                                       (mode 'batch')
+  /ompr/markers, /ompr/velocity_error                         (at the viewer rate,
+                                                               core.markers)
 
 Stamps are sim time k*T as in the graph; log (receive) times are the wall time at the
 start of writing plus the sim time, so the bag plays back at the simulated speed. Not
@@ -26,6 +28,8 @@ from ompr_kinematics.core.frames import quaternion_from_matrix
 from ompr_kinematics.core.samples import plain_data
 
 from .bag_writer import BagWriter
+from .marker_cdr import encode_marker_array
+from .markers import MARKER_TOPIC, VELOCITY_ERROR_TOPIC, MarkerOptions, RobotScene
 from .recorded_topics import GRAPH_TOPICS_BY_NAME
 
 NS = 1_000_000_000
@@ -111,9 +115,13 @@ def path_message(task, stamp_ns, frame_id='world'):
 
 
 def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', versions_yaml='',
-              robot_yaml=None, gains_yaml=None, start_wall_ns=None, chunk_size=None):
+              robot_yaml=None, gains_yaml=None, start_wall_ns=None, chunk_size=None,
+              markers=MarkerOptions()):
     """Write the run (RunData + simulate's extras) as a graph-format bag in `bag_dir`
-    (created; refused when it exists and is not empty). Returns the BagMetadata."""
+    (created; refused when it exists and is not empty). Returns the BagMetadata.
+    `markers`: the viewer scene's options (core.markers; what the marker_publisher node
+    draws in a graph run), None for a bag without /ompr/markers and /ompr/velocity_error."""
+    from ompr_kinematics.core.robot import OmprRobot
     from ompr_kinematics.core.robot_model import AXIS_NAMES
     start = time.time_ns() if start_wall_ns is None else int(start_wall_ns)
     period_ns = int(extras['period_ns'])
@@ -136,6 +144,12 @@ def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', version
             info = GRAPH_TOPICS_BY_NAME[topic]
             bag.write_message(topic, info.type, message, log_time, log_time,
                               [info.offered_profile()])
+
+        scene = None
+        if markers is not None:
+            scene = RobotScene(OmprRobot(extras['model']), markers, data.task)
+            info = GRAPH_TOPICS_BY_NAME[MARKER_TOPIC]
+            bag.add_topic(MARKER_TOPIC, info.type, [info.offered_profile()])
 
         bag.write_run_description(
             {'header': _header(start), 'run_id': run_id, 'strategy': run['strategy'],
@@ -162,6 +176,8 @@ def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', version
                                     'position': data.position[k].tolist(),
                                     'velocity': data.velocity[k].tolist(),
                                     'effort': data.effort[k].tolist()}, log)
+            if scene is not None and scene.due(stamp):
+                draw_scene(scene, bag, write, data, k, stamp, log, steps)
             world = _header(stamp, 'world')
             p = data.tool_position[k]
             q = quats[k]
@@ -192,6 +208,20 @@ def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', version
                 'compensation_world': extras['compensation_world'][k].tolist(),
                 'curvature_radius': float(extras['curvature_radius'][k])}, log)
     return bag.close()
+
+
+def draw_scene(scene, bag, write, data, k, stamp, log, steps):
+    """/ompr/markers and /ompr/velocity_error of state k (its contour error: step k's,
+    none for the final state), at the state's log time."""
+    error = (data.error_world[k], float(data.error_magnitude[k])) if k < steps else (None,
+                                                                                      None)
+    bag.write(MARKER_TOPIC, encode_marker_array(scene.draw(stamp, data.position[k], *error)),
+              log)
+    velocity_error = scene.velocity_error(stamp, data.position[k], data.velocity[k])
+    if velocity_error is not None:
+        write(VELOCITY_ERROR_TOPIC, {'header': _header(stamp, 'world'), 'vector': {
+            'x': float(velocity_error[0]), 'y': float(velocity_error[1]),
+            'z': float(velocity_error[2])}}, log)
 
 
 def _read(filename):

@@ -69,6 +69,11 @@ GRAPH_TOPICS = (
                'transient_local', 1, 'recorder'),
     GraphTopic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', 'volatile', 10,
                'servo_plant'),
+    # the viewer scene (core.markers) at the viewer rate, off the 1 kHz loop
+    GraphTopic('/ompr/markers', 'visualization_msgs/msg/MarkerArray', 'reliable', 'volatile', 10,
+               'marker_publisher'),
+    GraphTopic('/ompr/velocity_error', 'geometry_msgs/msg/Vector3Stamped', 'reliable',
+               'volatile', 10, 'marker_publisher'),
 )
 
 GRAPH_TOPICS_BY_NAME = {topic.name: topic for topic in GRAPH_TOPICS}
