@@ -9,7 +9,7 @@
 #
 # Every node is started with `ros2 run` (the real ros2cli where present, else the project's
 # fallback), each in a process group of its own: recorder, trajectory_planner,
-# serial_inverse_solver, servo_plant, contour_controller. The run ends when the plant has
+# serial_inverse_solver, marker_publisher (the viewer scene), servo_plant, contour_controller. The run ends when the plant has
 # simulated the reference plus its settle time; then every node is stopped with SIGINT,
 # the recorder last, and DIR holds the bag (metadata.yaml, DIR_0.mcap) and logs/.
 # If a node fails, the others are stopped, what was recorded is kept, and the script
@@ -71,13 +71,13 @@ PARAM_FILES=(--params-file "$WORK/run.yaml")
 declare -A PACKAGE=([recorder]=ompr_experiments [trajectory_planner]=ompr_contour_ctrl
                     [serial_inverse_solver]=ompr_kinematics [servo_plant]=ompr_sim_plant
                     [contour_controller]=ompr_contour_ctrl
-                    [plant_and_controller]=ompr_experiments)
+                    [plant_and_controller]=ompr_experiments [marker_publisher]=ompr_experiments)
 if [[ $COMPOSE == 1 ]]; then
   PLANT=plant_and_controller; LOOP=(plant_and_controller)
 else
   PLANT=servo_plant; LOOP=(servo_plant contour_controller)
 fi
-NODES=(recorder trajectory_planner serial_inverse_solver "${LOOP[@]}")
+NODES=(recorder trajectory_planner serial_inverse_solver marker_publisher "${LOOP[@]}")
 declare -A PID=() RC=() NODE_OF=()
 # bash >= 5.1: `wait -n -p` returns as soon as one node ends (no polling while the graph runs)
 WAIT_N=0; (( BASH_VERSINFO[0] > 5 || (BASH_VERSINFO[0] == 5 && BASH_VERSINFO[1] >= 1) )) && WAIT_N=1
@@ -115,7 +115,7 @@ stop_nodes() {  # stop_nodes <node>...: SIGINT to the process group of every one
 }
 
 finish() {  # stop what still runs (the recorder last), keep the logs next to the bag
-  stop_nodes contour_controller serial_inverse_solver trajectory_planner "$PLANT"
+  stop_nodes contour_controller serial_inverse_solver trajectory_planner marker_publisher "$PLANT"
   stop_nodes recorder
   mkdir -p "$BAG_DIR/logs"
   cp "$WORK"/*.log "$WORK/run.yaml" "$BAG_DIR/logs/" 2>/dev/null || true
@@ -147,7 +147,7 @@ for _ in $(seq 1 600); do
   sleep 0.05
 done
 grep -q "recording .* topics to" "$WORK/recorder.log" || fail recorder "did not start within 30 s"
-for name in trajectory_planner serial_inverse_solver "${LOOP[@]}"; do
+for name in trajectory_planner serial_inverse_solver marker_publisher "${LOOP[@]}"; do
   start_node "$name"
 done
 

@@ -63,3 +63,31 @@ class DomainPool:
 
     def close(self):
         self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+JS_TESTS = REPO / 'tests' / 'js'
+
+
+def node_script(script, *args, timeout=120):
+    """Run tests/js/<script> with node (its packages installed by scripts/setup.sh) and
+    return its JSON output; AssertionError with its stderr if it fails."""
+    import json
+    if not (JS_TESTS / 'node_modules').is_dir():
+        raise FileNotFoundError('%s/node_modules missing: run scripts/setup.sh' % JS_TESTS)
+    result = subprocess.run(['node', str(JS_TESTS / script), *map(str, args)],
+                            capture_output=True, text=True, timeout=timeout, cwd=JS_TESTS)
+    assert result.returncode == 0, result.stderr[-4000:]
+    return json.loads(result.stdout)
+
+
+COLOR_STOPS = ((0.0, 0.0, 1.0), (0.0, 1.0, 1.0), (0.0, 1.0, 0.0), (1.0, 1.0, 0.0),
+               (1.0, 0.0, 0.0))
+
+
+def error_ramp(error, span):
+    """The viewer's trace colour of a contour error by its definition (docs/visualising.md):
+    blue, cyan, green, yellow, red at 0, 1/4, 1/2, 3/4 and 1 of `span`, clipped."""
+    x = min(max(error / span, 0.0), 1.0) * 4.0
+    i = min(int(x), 3)
+    s = x - i
+    return tuple(a * (1.0 - s) + b * s for a, b in zip(COLOR_STOPS[i], COLOR_STOPS[i + 1]))

@@ -28,6 +28,7 @@ setup(
             'bag_tool = ompr_experiments.cli.bag_tool:main',
             'batch = ompr_experiments.cli.batch:main',
             'plant_and_controller = ompr_experiments.nodes.plant_and_controller:main',
+            'marker_publisher = ompr_experiments.nodes.marker_publisher:main',
         ],
     },
 )

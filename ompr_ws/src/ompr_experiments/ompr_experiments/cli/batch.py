@@ -81,11 +81,13 @@ def main(argv=None):
     from ompr_experiments.cli.prepare_run import RunConfigError
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(strip_ros_args(argv))
+    from ompr_experiments.core.markers import options_from_parameters
     try:
         parameters = batch_parameters(args.path, args.strategy, args.out,
                                       duration=args.duration, passes=args.passes,
                                       rate=args.rate, seed=args.seed, params=args.params)
-    except RunConfigError as error:
+        markers = options_from_parameters(parameters.get('marker_publisher', {}))
+    except (RunConfigError, ValueError) as error:
         print('batch: error: %s' % error, file=sys.stderr)
         return 2
     bag_dir = os.path.abspath(args.out)
@@ -111,7 +113,7 @@ def main(argv=None):
         from ompr_experiments.nodes.recorder import versions_yaml
         write_bag(data, extras, bag_dir, parameters_yaml=yaml.safe_dump(
             {node: {'ros__parameters': values} for node, values in parameters.items()},
-            sort_keys=False), versions_yaml=versions_yaml())
+            sort_keys=False), versions_yaml=versions_yaml(), markers=markers)
         bag = bag_dir
     entry = metrics.run_metrics(data, bag)
     entry['mode'] = 'batch'

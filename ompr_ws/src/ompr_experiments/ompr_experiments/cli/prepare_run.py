@@ -26,7 +26,7 @@ from ompr_contour_ctrl.nodes.trajectory_planner import parameter_names
 from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file, load_robot
 
 GRAPH_NODES = ('trajectory_planner', 'serial_inverse_solver', 'servo_plant',
-               'contour_controller', 'recorder')
+               'contour_controller', 'recorder', 'marker_publisher')
 MODES = ('lockstep', 'realtime')
 
 
@@ -84,13 +84,14 @@ def _node_parameter_names():
     """{node: the parameter names it declares} of the graph's nodes other than the planner
     (whose names depend on the path type and are checked above)."""
     from ompr_contour_ctrl.nodes import contour_controller
-    from ompr_experiments.nodes import recorder
+    from ompr_experiments.nodes import marker_publisher, recorder
     from ompr_kinematics.nodes import serial_inverse_solver
     from ompr_sim_plant.nodes import servo_plant
     return {'serial_inverse_solver': serial_inverse_solver.PARAMETER_NAMES,
             'servo_plant': servo_plant.PARAMETER_NAMES,
             'contour_controller': contour_controller.PARAMETER_NAMES,
-            'recorder': recorder.PARAMETER_NAMES}
+            'recorder': recorder.PARAMETER_NAMES,
+            'marker_publisher': marker_publisher.PARAMETER_NAMES}
 
 
 def _check_node_parameters(user, source):
@@ -159,7 +160,8 @@ def prepare(options):
     _check_node_parameters(user, options.params)
     robot_file = str(_merged(user, 'servo_plant').get('robot_file') or default_robot_file())
     gains_file = str(_merged(user, 'contour_controller').get('gains_file') or default_gains_file())
-    for node in ('serial_inverse_solver', 'servo_plant', 'contour_controller'):
+    for node in ('serial_inverse_solver', 'servo_plant', 'contour_controller',
+                 'marker_publisher'):
         other = _merged(user, node).get('robot_file')
         if other and os.path.abspath(other) != os.path.abspath(robot_file):
             raise RunConfigError('%s: robot_file of %s (%s) differs from the plant\'s (%s): one '
@@ -185,11 +187,13 @@ def prepare(options):
         'serial_inverse_solver': {'robot_file': robot_file, 'exit_on_reject': True},
         'servo_plant': {'robot_file': robot_file, 'mode': options.mode,
                         'control_rate': float(options.rate), 'seed': int(options.seed),
-                        'expected_subscribers': 2},
+                        # the controller, the recorder and the marker_publisher
+                        'expected_subscribers': 3},
         'contour_controller': {'robot_file': robot_file, 'gains_file': gains_file,
                                'strategy': options.strategy,
                                'control_rate': float(options.rate),
                                'wait_for_recorder': True},
+        'marker_publisher': {'robot_file': robot_file},
         # Log times in sim time (the plant's /clock), so a bag replays at the simulated
         # rate; the other nodes work on step indices and need no clock subscription.
         'recorder': {'use_sim_time': True, 'output': out, 'strategy': options.strategy,

@@ -105,6 +105,15 @@ class MarkerOptions:
         return max(1, int(round(NS / self.rate)))
 
 
+OPTION_NAMES = ('rate', 'error_gain', 'color_range', 'trace_points', 'path_points')
+
+
+def options_from_parameters(parameters):
+    """MarkerOptions of the marker_publisher's parameters (a dict; other keys ignored,
+    missing ones default). ValueError naming a bad value."""
+    return MarkerOptions(**{k: parameters[k] for k in OPTION_NAMES if k in parameters})
+
+
 def error_color(magnitude, color_range):
     """RGB (N, 3) in [0, 1] of contour error magnitudes (m): piecewise linear through
     COLOR_STOPS over [0, color_range], clipped at both ends."""
@@ -253,12 +262,16 @@ class RobotScene:
     def has_task(self):
         return self._reference is not None
 
+    def is_due(self, stamp_ns):
+        """Whether a state stamped `stamp_ns` would be due (nothing recorded)."""
+        return self._last_tick is None or int(stamp_ns) // self._period_ns > self._last_tick
+
     def due(self, stamp_ns):
-        """True for the first state at or after each multiple of the viewer period."""
-        tick = int(stamp_ns) // self._period_ns
-        if self._last_tick is not None and tick <= self._last_tick:
+        """True for the first state at or after each multiple of the viewer period (that
+        period is then taken: later states of it are not due)."""
+        if not self.is_due(stamp_ns):
             return False
-        self._last_tick = tick
+        self._last_tick = int(stamp_ns) // self._period_ns
         return True
 
     def velocity_error(self, stamp_ns, q, qdot):

@@ -1,0 +1,260 @@
+"""marker_publisher: the viewer scene of a running graph, for Foxglove and RViz.
+
+    ros2 run ompr_experiments marker_publisher --ros-args -p rate:=30.0 -p error_gain:=1000.0
+
+Subscribes (raw CDR, read by ompr_kinematics.wire; best effort, the newest 1000 samples):
+  /joint_states         sensor_msgs/JointState      the plant's per-step state
+  /ompr/contour_error   ompr_msgs/ContourError      the controller's, one per step
+  /ompr/task_reference  ompr_msgs/TaskReference     latched: the path, the reference velocity
+Publishes (reliable, volatile, depth 10), one of each per viewer period of sim time
+(`rate`), stamped with the joint state drawn:
+  /ompr/markers         visualization_msgs/MarkerArray   core.markers (frame world)
+  /ompr/velocity_error  geometry_msgs/Vector3Stamped     tool velocity of the joint state
+                                                         minus the reference's, m/s world
+
+Off the 1 kHz critical path: the node answers nothing, the plant and the controller never
+wait for it, its best-effort subscriptions keep the newest samples (a marker node that
+falls behind skips states; the middleware never resends to it), most states only cost the
+stamp check of `RobotScene.due`, and its threads run at niceness `nice`. A state is drawn
+once its step's contour error has come (the controller answers after the plant), or
+without it when the next state due comes first or 0.25 s (wall) have passed (the final
+state of a run has no command).
+
+Parameters (read-only; `ros2 param describe` gives units and ranges): PARAMETERS below.
+A bad value is a configuration error naming it (exit 2).
+"""
+
+import collections
+import time
+
+import numpy as np
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
+                       QoSReliabilityPolicy)
+from rclpy.serialization import deserialize_message
+
+from geometry_msgs.msg import Vector3Stamped
+from ompr_msgs.msg import ContourError, TaskReference
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from ompr_experiments.core.marker_cdr import encode_marker_array
+from ompr_experiments.core.markers import (MARKER_TOPIC, VELOCITY_ERROR_TOPIC, MarkerOptions,
+                                           RobotScene, options_from_parameters)
+from ompr_kinematics.conversions import msg_to_task_samples
+from ompr_kinematics.core.parallel import ForwardKinematicsError
+from ompr_kinematics.core.robot import OmprRobot
+from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.ros_common import LATCHED, check_parameters, run_node
+from ompr_kinematics.wire import CdrError, JointStateReader, read_contour_error_world
+
+NODE_NAME = 'marker_publisher'
+NS = 1_000_000_000
+_DEFAULTS = MarkerOptions()
+_STRING, _DOUBLE, _INTEGER = (ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_DOUBLE,
+                              ParameterType.PARAMETER_INTEGER)
+
+
+def _range(low, high):
+    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+
+
+def _integers(low, high):
+    return [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+
+
+# The node's parameters: (name, default, descriptor), declared at once.
+PARAMETERS = (
+    ('robot_file', '', ParameterDescriptor(
+        name='robot_file', type=_STRING, read_only=True,
+        description="robot description YAML of the run ('' = the package's default robot)")),
+    ('rate', _DEFAULTS.rate, ParameterDescriptor(
+        name='rate', type=_DOUBLE, read_only=True, floating_point_range=_range(0.1, 1000.0),
+        description='Hz of sim time: one scene per viewer period (the first joint state at '
+                    'or after each multiple of 1/rate)')),
+    ('error_gain', _DEFAULTS.error_gain, ParameterDescriptor(
+        name='error_gain', type=_DOUBLE, read_only=True, floating_point_range=_range(1.0, 1e7),
+        description='1, magnification of the contour error arrow drawn at the tool')),
+    ('color_range', _DEFAULTS.color_range, ParameterDescriptor(
+        name='color_range', type=_DOUBLE, read_only=True,
+        floating_point_range=_range(1e-9, 1.0),
+        description='m, contour error at the red end of the trace colours (0 is blue)')),
+    ('trace_points', _DEFAULTS.trace_points, ParameterDescriptor(
+        name='trace_points', type=_INTEGER, read_only=True, integer_range=_integers(2, 100000),
+        description='most points of the tool trace (every second one dropped when full)')),
+    ('path_points', _DEFAULTS.path_points, ParameterDescriptor(
+        name='path_points', type=_INTEGER, read_only=True, integer_range=_integers(2, 100000),
+        description='most points of the drawn reference path')),
+    ('nice', 5, ParameterDescriptor(
+        name='nice', type=_INTEGER, read_only=True, integer_range=_integers(0, 19),
+        description='scheduling niceness of every thread of the process (Linux): the plant '
+                    'and the controller run first on a busy CPU; 0 leaves it as started')),
+)
+PARAMETER_NAMES = tuple(name for name, _, _ in PARAMETERS)
+
+# Newest samples only: a slow viewer skips states instead of asking for them again.
+STATE_QOS = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
+                       reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                       durability=QoSDurabilityPolicy.VOLATILE)
+VIEWER_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
+                        reliability=QoSReliabilityPolicy.RELIABLE,
+                        durability=QoSDurabilityPolicy.VOLATILE)
+_ERROR_MEMORY = 256           # contour errors kept for states that come after them
+_PENDING_TIMEOUT = 0.25       # s (wall) a due state waits for its contour error
+
+
+class MarkerPublisher(Node):
+    """Publishes core.markers' scene of the joint states (module docstring).
+
+    Raises ValueError / RobotConfigError for bad parameters (after destroying itself)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        values = {p.name: p.value for p in self.declare_parameters('', PARAMETERS)}
+        check_parameters(self)               # an unknown parameter: destroyed, raised
+        try:
+            options = options_from_parameters(values)
+            robot = OmprRobot(load_robot(values['robot_file'] or None))
+        except (ValueError, RobotConfigError):
+            self.destroy_node()
+            raise
+        self.nice = int(values['nice'])
+        if self.nice > 0:
+            from ompr_experiments.nodes.recorder import lower_priority
+            lower_priority(self.nice)
+        self.scene = RobotScene(robot, options)
+        self.received = 0              # joint states taken
+        self.published = 0             # scenes published
+        self.skipped = 0               # states due but not drawable
+        self._reader = JointStateReader()
+        self._order = None             # (names, index of each AXIS_NAMES entry)
+        self._errors = collections.OrderedDict()
+        self._pending = None           # (stamp_ns, q, qdot) due, waiting for its error
+        self._pending_since = 0.0      # monotonic s
+        self._markers = self.create_publisher(MarkerArray, MARKER_TOPIC, VIEWER_QOS)
+        self._velocity = self.create_publisher(Vector3Stamped, VELOCITY_ERROR_TOPIC,
+                                               VIEWER_QOS)
+        self.create_subscription(JointState, '/joint_states', self._on_state, STATE_QOS,
+                                 raw=True)
+        self.create_subscription(ContourError, '/ompr/contour_error', self._on_error,
+                                 STATE_QOS, raw=True)
+        self.create_subscription(TaskReference, '/ompr/task_reference', self._on_task,
+                                 LATCHED)
+        self.create_timer(_PENDING_TIMEOUT / 2, self._flush_pending,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            'publishing %s and %s at %g Hz of sim time (robot %s, error arrow x%g, colours '
+            '0..%g mm)' % (MARKER_TOPIC, VELOCITY_ERROR_TOPIC, options.rate, robot.model.source,
+                           options.error_gain, options.color_range * 1e3))
+
+    # ----------------------------------------------------------------- callbacks
+    def _on_task(self, msg):
+        self.scene.set_task(msg_to_task_samples(msg))
+
+    def _joint_arrays(self, data):
+        """(stamp_ns, q, qdot) in AXIS_NAMES order, or None for a state not drawn."""
+        try:
+            view = self._reader(data)
+        except CdrError:
+            try:
+                view = deserialize_message(data, JointState)
+            except Exception as error:           # bytes that are no JointState
+                self._warn('ignoring a malformed joint state (%d bytes: %s)' % (len(data),
+                                                                                 error))
+                return None
+        names = tuple(view.name)
+        if self._order is None or self._order[0] != names:
+            try:
+                self._order = (names, [names.index(n) for n in AXIS_NAMES])
+            except ValueError:
+                self._warn('ignoring a joint state with names %s' % (list(names),))
+                return None
+        index = self._order[1]
+        position, velocity = np.asarray(view.position), np.asarray(view.velocity)
+        if position.shape[0] < len(names) or velocity.shape[0] < len(names):
+            return None
+        q, qdot = position[index], velocity[index]
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
+            return None
+        return view.header.stamp.sec * NS + view.header.stamp.nanosec, q, qdot
+
+    def _on_state(self, data):
+        self.received += 1
+        if len(data) >= 12 and data[1] == 1:       # little-endian CDR: the stamp first
+            stamp = int.from_bytes(data[4:8], 'little', signed=True) * NS + \
+                int.from_bytes(data[8:12], 'little')
+            if not self.scene.is_due(stamp):
+                return
+        state = self._joint_arrays(data)
+        if state is None or not self.scene.due(state[0]):
+            return
+        if self._pending is not None:              # its error never came: draw without
+            self._draw(*self._pending, None)
+            self._pending = None
+        error = self._errors.get(state[0])
+        if error is not None:
+            self._draw(*state, error)
+        else:
+            self._pending, self._pending_since = state, time.monotonic()
+
+    def _flush_pending(self):
+        """A state due whose error has not come for _PENDING_TIMEOUT (the final state has
+        no command, a lost message): drawn without it."""
+        if self._pending is not None and \
+                time.monotonic() - self._pending_since > _PENDING_TIMEOUT:
+            pending, self._pending = self._pending, None
+            self._draw(*pending, None)
+
+    def _on_error(self, data):
+        try:
+            sec, nanosec, _, x, y, z, magnitude = read_contour_error_world(data)
+        except CdrError:
+            try:
+                msg = deserialize_message(data, ContourError)
+            except Exception as error:
+                self._warn('ignoring a malformed contour error (%d bytes: %s)'
+                           % (len(data), error))
+                return
+            sec, nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
+            (x, y, z), magnitude = msg.error_world, msg.magnitude
+        stamp = sec * NS + nanosec
+        self._errors[stamp] = (np.array([x, y, z]), float(magnitude))
+        while len(self._errors) > _ERROR_MEMORY:
+            self._errors.popitem(last=False)
+        if self._pending is not None and self._pending[0] == stamp:
+            pending, self._pending = self._pending, None
+            self._draw(*pending, self._errors[stamp])
+
+    # ----------------------------------------------------------------- drawing
+    def _draw(self, stamp, q, qdot, error):
+        world, magnitude = error if error is not None else (None, None)
+        try:
+            markers = self.scene.draw(stamp, q, world, magnitude)
+            velocity_error = self.scene.velocity_error(stamp, q, qdot)
+        except ForwardKinematicsError as failure:
+            self.skipped += 1
+            self._warn('cannot draw the joint state at %.3f s: %s' % (stamp / NS, failure))
+            return
+        self._markers.publish(encode_marker_array(markers))
+        self.published += 1
+        if velocity_error is not None and np.all(np.isfinite(velocity_error)):
+            msg = Vector3Stamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp), NS)
+            msg.header.frame_id = 'world'
+            msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in velocity_error)
+            self._velocity.publish(msg)
+
+    def _warn(self, text):
+        self.get_logger().warning(text, throttle_duration_sec=5.0)
+
+
+def main(args=None):
+    return run_node(MarkerPublisher, NODE_NAME, args=args, config_errors=(RobotConfigError,))
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())
