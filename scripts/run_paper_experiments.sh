@@ -6,7 +6,8 @@
 #                                    [--compose]
 #
 # Writes DIR/bags/<path>_<strategy>/ (one bag per run), DIR/results.json,
-# DIR/results.md (our figures beside the paper's) and DIR/figures/ (contour error per
+# DIR/results.md (our figures beside the paper's), DIR/report.html (the same, interactive
+# and self-contained: docs/visualising.md) and DIR/figures/ (contour error per
 # path, X/Y velocity errors, branch driving forces: the paper's Figs. 11-19), and prints
 # the results table. --quick runs the first quarter of each path at the same speeds.
 # Default DIR: out. The experiment matrix lives in
@@ -27,7 +28,7 @@ while [[ $# -gt 0 ]]; do
     --seed) SEED="${2:?}"; shift 2 ;;
     --domain) DOMAIN="${2:?}"; shift 2 ;;
     --compose) COMPOSE=(--compose); shift ;;
-    -h|--help) sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,18p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_paper_experiments: error: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -84,8 +85,10 @@ done
 
 ros2 run ompr_experiments bag_tool compare "$OUT"/bags/*_*/ --config "$CONFIG" \
   --json "$OUT/results.json" --markdown "$OUT/results.md" --figures "$OUT/figures"
+ros2 run ompr_experiments bag_tool html "$OUT"/bags/*_*/ --config "$CONFIG" \
+  --out "$OUT/report.html" >/dev/null
 echo
 cat "$OUT/results.md"
 echo
 echo "run_paper_experiments: ${#RUNS[@]} runs in $((SECONDS - started)) s wall;" \
-     "bags in $OUT/bags, figures in $OUT/figures"
+     "bags in $OUT/bags, figures in $OUT/figures, report $OUT/report.html"

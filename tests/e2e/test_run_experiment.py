@@ -15,7 +15,7 @@ pytestmark = pytest.mark.e2e
 
 SCRIPT = REPO / 'scripts' / 'run_experiment.sh'
 NODES = ('recorder', 'trajectory_planner', 'serial_inverse_solver', 'servo_plant',
-         'contour_controller')
+         'contour_controller', 'marker_publisher')
 
 
 def run_script(*args, timeout=600, domain=None):

@@ -122,7 +122,8 @@ def test_stop_signal_closes_a_readable_bag(ros_context, spin_until, tmp_path, si
         graph.close()
     assert process.returncode == 0, output
     assert 'Traceback' not in output
-    assert 'recording 12 topics to %s' % bag_dir in output
+    from ompr_experiments.core.recorded_topics import DEFAULT_TOPIC_NAMES
+    assert 'recording %d topics to %s' % (len(DEFAULT_TOPIC_NAMES), bag_dir) in output
     assert '%s: stopping' % signal.Signals(signum).name in output
     assert 'closed %s: %d messages' % (bag_dir, N + 1) in output
     assert '/joint_states                %d' % N in output

@@ -19,7 +19,7 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from ompr_experiments.cli import bag_tool
 from ompr_experiments.core.markers import MarkerOptions
-from support import error_ramp, node_script
+from support import REPO, error_ramp, node_script
 
 NS = 1_000_000_000
 
@@ -206,3 +206,63 @@ def test_foxglove_libraries_decode_every_message(bags):
     velocity = out['decoded']['/ompr/velocity_error']
     assert len(velocity) == 34 and velocity[0]['message']['header']['frame_id'] == 'world'
     json.dumps(out)                                       # plain JSON all the way down
+
+
+CONFIG = REPO / 'ompr_ws' / 'src' / 'ompr_experiments' / 'config'
+
+
+def _leaves(node):
+    if isinstance(node, str):
+        return [node]
+    return _leaves(node['first']) + _leaves(node['second'])
+
+
+def _field(message, path):
+    """The value at a Foxglove message path's field part ('vector.x', 'effort[0]')."""
+    for part in path.split('.'):
+        name, _, index = part.partition('[')
+        message = getattr(message, name)
+        if index:
+            message = message[int(index.rstrip(']'))]
+    return message
+
+
+def test_foxglove_layout_shows_the_scene_and_plots_recorded_fields(bags):
+    layout = json.loads((CONFIG / 'foxglove_layout.json').read_text())
+    panels = layout['configById']
+    assert sorted(_leaves(layout['layout'])) == sorted(panels)     # each panel placed once
+    three_d = panels['3D!ompr']
+    assert three_d['followTf'] == 'world' and three_d['topics']['/ompr/markers']['visible']
+    first = {}
+    for topic, _, _, _, data in _raw(bags['batch']):
+        first.setdefault(topic, data)
+    from ompr_experiments.core import message_codec
+    from ompr_experiments.core.recorded_topics import GRAPH_TOPICS_BY_NAME
+    plotted = set()
+    for name, config in panels.items():
+        if not name.startswith('Plot!'):
+            continue
+        for path in config['paths']:
+            topic, _, field = path['value'].partition('.')
+            message = message_codec.decode(GRAPH_TOPICS_BY_NAME[topic].type, first[topic])
+            assert isinstance(float(_field(message, field)), float), path['value']
+            assert path['timestampMethod'] == 'receiveTime'
+            plotted.add(path['value'])
+    assert {'/ompr/contour_error.magnitude', '/ompr/velocity_error.vector.x',
+            '/ompr/velocity_error.vector.y', '/joint_states.effort[0]',
+            '/joint_states.effort[1]', '/joint_states.effort[2]'} <= plotted
+
+
+def test_rviz_config_shows_the_markers_in_the_world_frame(bags):
+    config = yaml.safe_load((CONFIG / 'ompr_markers.rviz').read_text())
+    manager = config['Visualization Manager']
+    assert manager['Global Options']['Fixed Frame'] == 'world'
+    display = [d for d in manager['Displays']
+               if d['Class'] == 'rviz_default_plugins/MarkerArray'][0]
+    assert display['Topic']['Value'] == '/ompr/markers'
+    # the recorded publisher's QoS (reliable, volatile) serves this subscription
+    assert display['Topic']['Reliability Policy'] == 'Reliable'
+    assert display['Topic']['Durability Policy'] == 'Volatile'
+    arrays = _rosbags_messages(bags['batch'], ['/ompr/markers'])['/ompr/markers']
+    drawn = {m.ns for _, array in arrays for m in array.markers}
+    assert set(display['Namespaces']) == drawn
