@@ -13,8 +13,10 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
         ros-jazzy-nav-msgs ros-jazzy-trajectory-msgs ros-jazzy-diagnostic-msgs \
         ros-jazzy-rosgraph-msgs ros-jazzy-rosidl-default-generators \
         ros-jazzy-rmw-fastrtps-cpp ros-jazzy-ros2run ros-jazzy-ros2bag \
-        ros-jazzy-rosbag2-storage-mcap \
+        ros-jazzy-rosbag2-storage-mcap ros-jazzy-visualization-msgs nodejs npm \
     && rm -rf /var/lib/apt/lists/*
+# The browser test of the HTML report (tests/e2e/test_viewers.py) needs a Chromium binary
+# (OMPR_CHROMIUM; Ubuntu's chromium package is a snap stub): docs/visualising.md.
 
 WORKDIR /ws
 COPY . /ws
