@@ -108,7 +108,7 @@ else
 fi
 # --- 5. the viewer tests: Debian's chromium and the node packages of tests/js ----------------
 # (tests/unit/test_viewer_bags.py decodes bags with Foxglove's own libraries, and
-# tests/e2e/test_html_report.py opens the HTML report in headless chromium.)
+# tests/e2e/test_viewers.py opens the HTML report in headless chromium.)
 is_debian() { grep -qs '^ID=debian' /etc/os-release; }
 if ! command -v chromium >/dev/null 2>&1; then
   if [[ $(id -u) == 0 ]] && is_debian; then
