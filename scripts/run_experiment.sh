@@ -42,7 +42,8 @@
 # starts; a problem exits 2 naming the option or file, key, value and rule, and writes
 # nothing to DIR. Every node is then started with `ros2 run` (the real ros2cli where
 # present, else the project's fallback), each in a process group of its own: recorder,
-# trajectory_planner, serial_inverse_solver, servo_plant, contour_controller; their logs
+# trajectory_planner, serial_inverse_solver, marker_publisher (the viewer scene),
+# servo_plant, contour_controller; their logs
 # are written to DIR/logs/ as they run (with run.yaml, the run's parameter file). Progress
 # is shown on a terminal, and as a line every 10 % (or 10 s) on a pipe or in CI. The run
 # ends when the plant has simulated the reference plus its settle time; then every node
@@ -146,13 +147,13 @@ PARAM_FILES=(--params-file "$RUN_PARAMS")
 declare -A PACKAGE=([recorder]=ompr_experiments [trajectory_planner]=ompr_contour_ctrl
                     [serial_inverse_solver]=ompr_kinematics [servo_plant]=ompr_sim_plant
                     [contour_controller]=ompr_contour_ctrl
-                    [plant_and_controller]=ompr_experiments)
+                    [plant_and_controller]=ompr_experiments [marker_publisher]=ompr_experiments)
 if [[ $COMPOSE == 1 ]]; then
   PLANT=plant_and_controller; LOOP=(plant_and_controller)
 else
   PLANT=servo_plant; LOOP=(servo_plant contour_controller)
 fi
-NODES=(recorder trajectory_planner serial_inverse_solver "${LOOP[@]}")
+NODES=(recorder trajectory_planner serial_inverse_solver marker_publisher "${LOOP[@]}")
 declare -A PID=() RC=() NODE_OF=()
 # bash >= 5.1: `wait -n -p` returns as soon as one node (or the progress ticker) ends
 WAIT_N=0; (( BASH_VERSINFO[0] > 5 || (BASH_VERSINFO[0] == 5 && BASH_VERSINFO[1] >= 1) )) && WAIT_N=1
@@ -215,7 +216,8 @@ finish() {  # stop what still runs, the recorder last (it closes the bag)
   local grace=$GRACE
   plant_started || grace=$GRACE_STARTING
   [[ -n "$TICKER" ]] && { kill "$TICKER" 2>/dev/null || true; }
-  stop_nodes "$grace" contour_controller serial_inverse_solver trajectory_planner "$PLANT"
+  stop_nodes "$grace" contour_controller serial_inverse_solver trajectory_planner \
+    marker_publisher "$PLANT"
   stop_nodes "$GRACE" recorder
 }
 
@@ -290,7 +292,7 @@ for _ in $(seq 1 600); do
   sleep 0.05
 done
 grep -q "recording .* topics to" "$LOG_DIR/recorder.log" || fail recorder "did not start within 30 s"
-for name in trajectory_planner serial_inverse_solver "${LOOP[@]}"; do
+for name in trajectory_planner serial_inverse_solver marker_publisher "${LOOP[@]}"; do
   start_node "$name"
 done
 

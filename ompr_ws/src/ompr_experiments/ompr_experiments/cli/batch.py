@@ -190,6 +190,7 @@ def main(argv=None):
     from ompr_experiments.cli.run_output import OutputError, create_output
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(strip_ros_args(argv))
+    from ompr_experiments.core.markers import options_from_parameters
     try:
         parameters, prepared = prepare_batch(
             args.path, args.strategy, args.out, duration=args.duration, passes=args.passes,
@@ -200,8 +201,9 @@ def main(argv=None):
         if prepared['removals'] and not args.quiet:
             print('batch: --force: removing the previous run in %s: %s'
                   % (prepared['out'], ', '.join(prepared['removals'])), file=sys.stderr)
+        markers = options_from_parameters(parameters.get('marker_publisher', {}))
         created = create_output(prepared['out'], prepared['removals'], logs=False)
-    except (RunConfigError, OutputError) as error:
+    except (RunConfigError, OutputError, ValueError) as error:
         print('batch: error: %s' % error, file=sys.stderr)
         return 2
     bag_dir = prepared['out']
@@ -218,7 +220,7 @@ def main(argv=None):
             _clear(bag_dir, created)
             return result
         stage = 'writing the bag'
-        _write(args, bag_dir, parameters, *result)
+        _write(args, bag_dir, parameters, *result, markers=markers)
     except (KeyboardInterrupt, _Terminated) as stop:
         if progress is not None:
             progress.end()
@@ -251,7 +253,7 @@ def _simulate(args, parameters, progress):
     return data, extras, time.monotonic() - started
 
 
-def _write(args, bag_dir, parameters, data, extras, simulated):
+def _write(args, bag_dir, parameters, data, extras, simulated, markers=None):
     """The bag (unless --no-bag), results.json and the report lines."""
     from ompr_experiments.core import metrics, paper_results
     from ompr_experiments.paper import default_config_file
@@ -261,7 +263,7 @@ def _write(args, bag_dir, parameters, data, extras, simulated):
         from ompr_experiments.nodes.recorder import versions_yaml
         write_bag(data, extras, bag_dir, parameters_yaml=yaml.safe_dump(
             {node: {'ros__parameters': values} for node, values in parameters.items()},
-            sort_keys=False), versions_yaml=versions_yaml())
+            sort_keys=False), versions_yaml=versions_yaml(), markers=markers)
         bag = bag_dir
     entry = metrics.run_metrics(data, bag)
     entry['mode'] = 'batch'

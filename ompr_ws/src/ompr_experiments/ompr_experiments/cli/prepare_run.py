@@ -45,8 +45,9 @@ from ompr_experiments.cli.run_output import (LOGS_DIR, OutputError, check_output
 from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file, load_robot
 
 GRAPH_NODES = ('trajectory_planner', 'serial_inverse_solver', 'servo_plant',
-               'contour_controller', 'recorder')
-ROBOT_NODES = ('serial_inverse_solver', 'servo_plant', 'contour_controller', 'recorder')
+               'contour_controller', 'recorder', 'marker_publisher')
+ROBOT_NODES = ('serial_inverse_solver', 'servo_plant', 'contour_controller', 'recorder',
+               'marker_publisher')
 MODES = ('lockstep', 'realtime')
 PARAMETERS_FILE = 'parameters.yaml'     # in DIR/logs: every node's merged parameters (bag)
 MAX_SEED = 2 ** 32 - 1                  # the nodes' seed range
@@ -147,13 +148,14 @@ def _node_parameter_names():
     """{node: the parameter names it declares} of the graph's nodes other than the planner
     (whose names depend on the path type and are checked below)."""
     from ompr_contour_ctrl.nodes import contour_controller
-    from ompr_experiments.nodes import recorder
+    from ompr_experiments.nodes import marker_publisher, recorder
     from ompr_kinematics.nodes import serial_inverse_solver
     from ompr_sim_plant.nodes import servo_plant
     return {'serial_inverse_solver': serial_inverse_solver.PARAMETER_NAMES,
             'servo_plant': servo_plant.PARAMETER_NAMES,
             'contour_controller': contour_controller.PARAMETER_NAMES,
-            'recorder': recorder.PARAMETER_NAMES}
+            'recorder': recorder.PARAMETER_NAMES,
+            'marker_publisher': marker_publisher.PARAMETER_NAMES}
 
 
 def _check_node_parameters(user, source):
@@ -400,10 +402,13 @@ def prepare(options):
     run = {
         'trajectory_planner': run_planner,
         'serial_inverse_solver': dict(robot, exit_on_reject=True),
+        # expected_subscribers on /joint_states: the controller, the recorder and the
+        # marker_publisher
         'servo_plant': dict(robot, mode=options.mode, control_rate=float(options.rate),
-                            seed=int(options.seed), expected_subscribers=2),
+                            seed=int(options.seed), expected_subscribers=3),
         'contour_controller': dict(robot, gains_file=gains_file, strategy=options.strategy,
                                    control_rate=float(options.rate), wait_for_recorder=True),
+        'marker_publisher': dict(robot),
         # Log times in sim time (the plant's /clock), so a bag replays at the simulated
         # rate; the other nodes work on step indices and need no clock subscription.
         'recorder': dict(robot, use_sim_time=True, output=out, strategy=options.strategy,
