@@ -5,6 +5,7 @@ repeated commands, out-of-order log times across chunks, reordered joint names a
 big-endian CDR (rclpy's path); `bag_tool export` writes the rows that `rosbags` reads."""
 
 import csv
+import json
 import dataclasses
 import math
 import os
@@ -454,6 +455,15 @@ def test_export_rows_are_the_messages_rosbags_reads(which, batch_bag, messy_bag,
     assert len(rows) == task.sample_count
     assert [float(r[0]) for r in rows] == task.time.tolist()
     assert [float(r[3]) for r in rows] == task.position[2::3].tolist()
+    if '/ompr/markers' in expected:       # a row per marker, points as JSON (lengths vary)
+        header, rows = _csv(tmp_path / 'csv' / 'ompr__markers.csv')
+        markers = [m for _, message in expected['/ompr/markers'] for m in message.markers]
+        assert len(rows) == len(markers) > 0
+        column = {name: i for i, name in enumerate(header)}
+        for row, marker in zip(rows, markers):
+            assert (row[column['ns']], int(row[column['id']])) == (marker.ns, marker.id)
+            assert json.loads(row[column['points']]) == [[p.x, p.y, p.z]
+                                                         for p in marker.points]
 
 
 def test_export_of_one_topic_and_bad_requests(messy_bag, tmp_path, capsys):

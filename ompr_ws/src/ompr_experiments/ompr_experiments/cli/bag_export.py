@@ -9,6 +9,10 @@ only the graph's. The layouts:
 - `/ompr/task_reference`, `/ompr/joint_reference` (the last message): a row per sample of
   the trajectory (`time`, `position.x`, ..., `velocity.ups1`, ...);
 - `nav_msgs/msg/Path` (the last message, e.g. /ompr/path): a row per pose;
+- `visualization_msgs/msg/MarkerArray` (/ompr/markers): a row per marker of every message
+  (`log_time_ns`, stamp, frame, ns, id, type, action, pose, scale, colour, then its points
+  and per-point colours as JSON lists `[[x, y, z], ...]`, `[[r, g, b, a], ...]`, whose
+  lengths vary from marker to marker);
 - `diagnostic_msgs/msg/DiagnosticArray` (/diagnostics): a row per key/value of every
   status of every message (`log_time_ns`, stamp, status name, level, message,
   hardware_id, key, value), so statuses with different keys fit one table.
@@ -108,6 +112,22 @@ def _pose_rows(message):
                'orientation.w': q.w}
 
 
+def _marker_rows(log_time, message):
+    import json
+    for marker in message.markers:
+        p, q, c = marker.pose.position, marker.pose.orientation, marker.color
+        yield {'log_time_ns': log_time, 'stamp_ns': _stamp(marker.header),
+               'frame_id': marker.header.frame_id, 'ns': marker.ns, 'id': marker.id,
+               'type': marker.type, 'action': marker.action,
+               'position.x': p.x, 'position.y': p.y, 'position.z': p.z,
+               'orientation.x': q.x, 'orientation.y': q.y, 'orientation.z': q.z,
+               'orientation.w': q.w, 'scale.x': marker.scale.x, 'scale.y': marker.scale.y,
+               'scale.z': marker.scale.z, 'color.r': c.r, 'color.g': c.g, 'color.b': c.b,
+               'color.a': c.a, 'text': marker.text,
+               'points': json.dumps([[v.x, v.y, v.z] for v in marker.points]),
+               'colors': json.dumps([[v.r, v.g, v.b, v.a] for v in marker.colors])}
+
+
 def _sample_rows(samples, names):
     """Per-sample rows of a reference trajectory (TaskSamples/JointSamples)."""
     for k in range(samples.sample_count):
@@ -203,6 +223,9 @@ def export_bag(bag, out, topics=None):
                 message = deserialize_message(record.data, classes[topic][1])
                 if topic in references or type_name == 'nav_msgs/msg/Path':
                     last[topic] = message
+                elif type_name == 'visualization_msgs/msg/MarkerArray':
+                    tables.write(topic, _marker_rows(record.log_time, message),
+                                 record.log_time)
                 elif type_name == 'diagnostic_msgs/msg/DiagnosticArray':
                     tables.write(topic, _diagnostic_rows(record.log_time, message),
                                  record.log_time)
