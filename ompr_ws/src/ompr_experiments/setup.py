@@ -11,7 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*')),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/studies', glob('config/studies/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -28,6 +29,7 @@ setup(
             'bag_tool = ompr_experiments.cli.bag_tool:main',
             'batch = ompr_experiments.cli.batch:main',
             'plant_and_controller = ompr_experiments.nodes.plant_and_controller:main',
+            'study = ompr_experiments.cli.study:main',
         ],
     },
 )

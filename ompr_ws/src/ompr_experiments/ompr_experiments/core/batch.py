@@ -17,6 +17,7 @@ the same numbers; `ompr_experiments.core.batch_bag.write_bag` writes the result 
 graph's bag (docs/batch.md).
 """
 
+import collections
 import math
 import time as _time
 
@@ -62,18 +63,19 @@ _PLANNER_NON_PATH = ('path', 'presets_file', 'use_sim_time')
 
 def run_batch(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=0,
               robot_file=None, gains_file=None, plant_options=None, settle_time=0.5,
-              method='closed_form', progress=None, presets_file=None):
+              method='closed_form', progress=None, presets_file=None, command_delay=0):
     """Simulate one run; returns its RunData.
 
     path_parameters: planner parameter overrides (e.g. {'duration': 2.0}, node names
     such as 'arc.sweep' too); plant_options: PlantOptions fields besides control_period
-    and seed; progress: optional callable(fraction) called about every 10 %.
+    and seed; progress: optional callable(fraction) called about every 10 %;
+    command_delay: see simulate.
     """
     return simulate(path, strategy, path_parameters=path_parameters,
                     control_rate=control_rate, seed=seed, robot_file=robot_file,
                     gains_file=gains_file, plant_options=plant_options,
                     settle_time=settle_time, method=method, progress=progress,
-                    presets_file=presets_file, full=False)[0]
+                    presets_file=presets_file, full=False, command_delay=command_delay)[0]
 
 
 def batch_arguments(node_parameters):
@@ -112,18 +114,22 @@ def batch_arguments(node_parameters):
         method=solver.get('method', 'closed_form'))
 
 
-def run_batch_parameters(node_parameters, progress=None, full=False):
+def run_batch_parameters(node_parameters, progress=None, full=False, command_delay=0):
     """run_batch on the graph's per-node parameters (see batch_arguments); with
     full=True returns (RunData, extras) as simulate does."""
-    data, extras = simulate(progress=progress, full=full,
+    data, extras = simulate(progress=progress, full=full, command_delay=command_delay,
                             **batch_arguments(node_parameters))
     return (data, extras) if full else data
 
 
 def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=0,
              robot_file=None, gains_file=None, plant_options=None, settle_time=0.5,
-             method='closed_form', progress=None, presets_file=None, full=True):
-    """The batch loop. Returns (RunData, extras); extras (full=True) holds what the bag
+             method='closed_form', progress=None, presets_file=None, full=True,
+             command_delay=0):
+    """The batch loop. command_delay d >= 0: the command computed from state k is applied
+    at step k + d (the plant holds the first command until then), the real-time mode's
+    latency in whole periods (docs/assumptions.md P15) made deterministic; 0 is the
+    lock-step graph. Returns (RunData, extras); extras (full=True) holds what the bag
     needs besides RunData: tool_rotation (K, 3, 3), tool_angular_velocity (K, 3), the
     controller's error_frenet / tracking_error_world / leg_tracking_error /
     compensation_world (K-1, 3), curvature_radius (K-1,), estimator, the plan, the robot
@@ -161,6 +167,11 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
         output = np.empty(_OUTPUT_SIZE)
         for name in _COMMAND_FIELDS:
             setattr(command, name, output[_OUTPUT_START[name]:_OUTPUT_STOP[name]])
+    delay = int(command_delay)
+    if delay < 0:
+        raise ValueError('command_delay must be >= 0, got %r' % command_delay)
+    queue = collections.deque() if delay else None
+    delayed = PlantCommand(position_reference=None)
     started = _time.monotonic()
     next_report = 0.1
     for k in range(steps + 1):
@@ -181,7 +192,15 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
             command.velocity_feedforward = out.velocity_feedforward
             command.torque_feedforward = out.torque_feedforward
         command.step_index = k
-        plant.step(command, out=state)          # in place: no state allocated per step
+        if queue is None:
+            plant.step(command, out=state)      # in place: no state allocated per step
+        else:                                   # FIFO of d commands, the first one held
+            queue.append([getattr(command, name).copy() for name in _COMMAND_FIELDS])
+            for name, value in zip(_COMMAND_FIELDS,
+                                   queue.popleft() if len(queue) > delay else queue[0]):
+                setattr(delayed, name, value)
+            delayed.step_index = k
+            plant.step(delayed, out=state)
         if progress is not None and k >= next_report * steps:
             progress(k / steps)
             next_report += 0.1
