@@ -13,6 +13,7 @@ import fcntl
 import math
 import os
 import pathlib
+import re
 import shutil
 import socket
 import subprocess
@@ -83,9 +84,20 @@ def run_cell(task):
         row.update(_run(task))
     except Exception as error:          # the row says what went wrong; the study goes on
         row['status'] = 'failed'
-        row['error'] = ('%s: %s' % (type(error).__name__, error)).strip()[:2000]
+        row['error'] = scratch_names(('%s: %s' % (type(error).__name__, error)).strip())[:2000]
     row['wall_time_s'] = round(time.monotonic() - started, 4)
     return row
+
+
+_SCRATCH = re.compile(r'/\S*ompr_study_worker_\w+/(gains|robot|params)_\w+\.yaml')
+_SCRATCH_TEXT = {'gains': "the cell's gains file (the base with its gains.* values)",
+                 'robot': "the cell's robot file (the base with its robot.* values)",
+                 'params': "the cell's parameters"}
+
+
+def scratch_names(text):
+    """An error text with the worker's scratch files named by what they hold."""
+    return _SCRATCH.sub(lambda m: _SCRATCH_TEXT[m.group(1)], text)
 
 
 def _run(task):

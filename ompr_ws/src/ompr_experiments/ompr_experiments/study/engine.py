@@ -1,8 +1,8 @@
 """Running a study's cells on a Dask cluster and streaming their rows into DIR.
 
 No scheduler given: an embedded distributed.LocalCluster on this machine, one worker
-process per core (or --workers N), one thread each, everything bound to 127.0.0.1 and
-the dashboard off. `--scheduler tcp://HOST:8786`: any running Dask cluster (`dask
+process per core (or --workers N), one thread each, every socket bound to 127.0.0.1 (the
+scheduler's HTTP endpoint, the dashboard when bokeh is installed, on a free port). `--scheduler tcp://HOST:8786`: any running Dask cluster (`dask
 scheduler` / `dask worker`, dask-jobqueue, Kubernetes); its workers need the project
 installed (docs/studies.md). Cells are submitted as tasks (`cell_run.run_cell`); rows are
 written as they complete, in completion order; a cell whose worker is lost comes back
@@ -78,7 +78,7 @@ def dask_client(workers=None, scheduler=None):
         return
     n = int(workers or os.cpu_count() or 1)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           host='127.0.0.1', dashboard_address=None,
+                           host='127.0.0.1', dashboard_address='127.0.0.1:0',
                            worker_dashboard_address=None, silence_logs=logging.ERROR)
     client = Client(cluster)
     try:
