@@ -61,6 +61,8 @@ class ResultStore:
         _write_json(manifest, {'study': self.spec.name, 'spec': self.spec.source,
                                'mode': self.spec.mode, 'version': version,
                                'cells': len(self.cells), 'swept': self.spec.swept(),
+                               'axes': [{'kind': a.kind, 'columns': a.columns()}
+                                        for a in self.spec.axes],
                                'metrics': list(self.spec.metrics)})
 
     def _load(self):
