@@ -246,3 +246,67 @@ def test_sigint_keeps_the_finished_rows_and_the_next_run_does_the_rest(tmp_path)
     assert '%d cells run (0 failed), %d already done' % (12 - len(kept), len(kept)) \
         in done.stdout
     assert len(read_csv(os.path.join(out, 'results.csv'))) == 12
+
+
+KP = 'gains.strategies.ff_ccc.cross_coupling_controller.kp'
+KI = 'gains.strategies.ff_ccc.cross_coupling_controller.ki'
+
+
+def test_tune_finds_gains_that_a_run_with_its_params_file_confirms(cluster, tmp_path):
+    """3 TPE trials (the defaults first) on 2 cells; the best gains written as a --params
+    file give, run on their own through the batch CLI's checks and run_batch, the trial's
+    value; the validation study compares default and tuned gains on another cell."""
+    from ompr_experiments.cli.batch import batch_parameters
+    from ompr_experiments.core.batch import run_batch_parameters
+    from ompr_experiments.core.metrics import run_metrics
+    from ompr_experiments.study.spec import load_spec
+    from ompr_experiments.study.store import read_csv
+    from ompr_experiments.study.tune import tune
+    fixed = {k: v for k, v in FIXED.items() if k != 'duration'}
+    fixed.update(strategy='ff_ccc', duration=1.0)
+    spec = load_spec(write_spec(tmp_path, 'tuning', fixed=fixed,
+                                axes=[{'grid': {'path': ['line', 'arc']}}],
+                                tune={'trials': 3, 'seed': 2, 'parallel': 2,
+                                      'parameters': {KP: {'log_uniform': [0.5, 8.0]},
+                                                     KI: {'log_uniform': [2.0, 100.0]}},
+                                      'validate': {'mode': 'batch', 'fixed': arc_only(
+                                          strategy='ff_ccc', seed=1)}}))
+    out = str(tmp_path / 'out')
+    result = tune(spec, out, client=cluster)
+    trials = read_csv(os.path.join(out, 'trials.csv'))
+    assert len(trials) == 3 and trials[0]['defaults'] is True
+    assert (trials[0][KP], trials[0][KI]) == (2.0, 20.0)        # controller_gains.yaml
+    feasible = [t for t in trials if t['feasible']]
+    best = min(feasible, key=lambda t: t['value'])
+    assert result.best_value == best['value'] and result.best == {KP: best[KP], KI: best[KI]}
+    assert os.path.getsize(os.path.join(out, 'history.png')) > 1000
+    # the --params file on its own: the same worst figure over the two cells
+    worst = 0.0
+    for path in ('line', 'arc'):
+        params = batch_parameters(path, 'ff_ccc', str(tmp_path / ('check_' + path)),
+                                  duration=1.0, params=os.path.join(out, 'best_params.yaml'))
+        planner = {k.split('.', 1)[1]: v for k, v in FIXED.items()
+                   if k.startswith('trajectory_planner.') and
+                   (k.count('.') == 1 or k.split('.')[1] == path)}
+        params['trajectory_planner'].update(planner)
+        worst = max(worst, run_metrics(run_batch_parameters(params))['max_contour_error_mm'])
+    assert worst == pytest.approx(result.best_value, rel=1e-12)
+    rows = read_csv(os.path.join(out, 'validation', 'results.csv'))
+    assert sorted(r['gains'] for r in rows) == ['default', 'tuned']
+    assert 'tuned / default' in open(os.path.join(out, 'summary.md')).read()
+
+
+def test_tune_counts_trials_the_stability_check_refuses_as_failed_not_a_crash(
+        cluster, tmp_path):
+    from ompr_experiments.study.spec import load_spec
+    from ompr_experiments.study.store import read_csv
+    from ompr_experiments.study.tune import tune
+    spec = load_spec(write_spec(tmp_path, 'unstable', fixed=arc_only(strategy='ff_ccc'),
+                                axes=[{'seeds': [0]}],
+                                tune={'trials': 2, 'parameters': {
+                                    KP: {'uniform': [300.0, 500.0]}}}))
+    result = tune(spec, str(tmp_path / 'out'), client=cluster)
+    trials = read_csv(str(tmp_path / 'out' / 'trials.csv'))
+    assert [t['state'] for t in trials] == ['FAIL', 'FAIL']
+    assert all(t['error'].startswith('StabilityError') for t in trials)
+    assert result.best is None and not os.path.exists(tmp_path / 'out' / 'best_params.yaml')
