@@ -25,6 +25,10 @@ Every figure is measured in this run, next to its reference:
   realtime_soak           1 kHz real-time mode for --soak s (default 60): deadline misses
                           (late + missing commands, overruns, stale holds) and the command
                           latency p50 / p99 / max from the plant's summary
+  study_cells_per_s, study_overhead, study_monte_carlo_s
+                          bench_study.py: the studies on an embedded Dask LocalCluster
+                          (cells per second at 1 and 2 workers, a cell against the bare
+                          run_batch, a --study-mc-cells Monte Carlo of the quick arc)
 Options: --quick (short versions of everything, for a smoke run), --skip NAME,...
 Everything runs on the loopback profile in a ROS domain of its own.
 """
@@ -152,6 +156,19 @@ def hotpath(repeat):
             print(json.dumps(figure), flush=True)
 
 
+def study(cells, mc_cells, repeat):
+    out = subprocess.run([sys.executable, os.path.join(HERE, 'bench_study.py'), '--cells',
+                          str(cells), '--mc-cells', str(mc_cells), '--repeat', str(repeat)],
+                         capture_output=True, text=True, timeout=3600, check=True)
+    for line in out.stdout.splitlines():
+        try:
+            figure = json.loads(line)
+        except ValueError:
+            continue
+        figure['source'] = 'bench_study.py'
+        print(json.dumps(figure), flush=True)
+
+
 def _find_node(root_pid, node):
     import psutil
     try:
@@ -242,7 +259,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true')
     parser.add_argument('--skip', default='', help='comma separated: lockstep, hotpath, rss, '
-                        'soak')
+                        'soak, study')
     parser.add_argument('--lockstep-s', type=float, default=10.5)
     parser.add_argument('--pingpong-s', type=float, default=5.0)
     parser.add_argument('--rounds', type=int, default=5, help='rounds of the lock-step '
@@ -251,12 +268,15 @@ def main(argv=None):
     parser.add_argument('--rss-warmup', type=float, default=10.0)
     parser.add_argument('--soak', type=float, default=60.0)
     parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--study-cells', type=int, default=16)
+    parser.add_argument('--study-mc-cells', type=int, default=1000)
     args = parser.parse_args(argv)
     if args.quick:
         args.lockstep_s, args.pingpong_s, args.rss_sim, args.soak, args.repeat = \
             5.5, 3.0, 30.0, 10.0, 1
         args.rounds = 1
         args.rss_warmup = 3.0
+        args.study_cells, args.study_mc_cells = 8, 100
     skip = set(filter(None, args.skip.split(',')))
     domain = bench_common.loopback_environment()
     import platform
@@ -276,6 +296,8 @@ def main(argv=None):
             realtime_soak(work, args.soak)
         if 'rss' not in skip:
             recorder_rss(work, args.rss_sim, args.rss_warmup)
+        if 'study' not in skip:
+            study(args.study_cells, args.study_mc_cells, args.repeat)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     bench_common.emit('done', True, '', load_average=bench_common.load_average())
