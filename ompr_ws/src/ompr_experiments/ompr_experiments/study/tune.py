@@ -181,6 +181,9 @@ def tune(spec, out, *, trials=None, workers=None, scheduler=None, client=None,
     spec.analysis = tuple(sorted(set(spec.analysis) | {'margins'}))
     total = int(trials or t['trials'])
     check_cells(spec, expand(spec, extra=_probe(t)))
+    if t['validate']:                          # its cells too, before anything runs
+        probe = validation_spec(spec, _probe(t))
+        check_cells(probe, expand(probe))
     store = ResultStore(out, spec, [], project_version())
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = 'sqlite:///%s' % os.path.join(store.out, 'optuna.db')
@@ -376,22 +379,30 @@ def history_plot(rows, spec, path):
     ax.set_ylabel('worst %s' % spec.tune['objective'])
     ax.set_title('study tune %s: TPE, %d trials' % (spec.name, len(rows)))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def validation_spec(spec, best):
+    """The study of tune.validate: its cells with the default and with the `best` values
+    (a cases axis `gains`: default, tuned)."""
+    v = spec.tune['validate']
+    gains_axis = Axis(kind='cases', where='tune.validate', name='gains',
+                      values={'default': {}, 'tuned': dict(best)})
+    return StudySpec(name=spec.name + '-validation', source=spec.source,
+                     text=spec.text, description='validation of %s' % spec.name,
+                     mode=v['mode'], base=spec.base, base_file=spec.base_file,
+                     fixed=dict(v['fixed']), axes=[gains_axis] + list(v['axes']),
+                     metrics=spec.metrics, analysis=('margins',), graph=spec.graph)
 
 
 def _validate(spec, out, best, client, workers, scheduler, progress_stream):
     """The default and the tuned values on the validation cells (its own study in
     DIR/validation); returns its StudyResult."""
     v = spec.tune['validate']
-    gains_axis = Axis(kind='cases', where='tune.validate', name='gains',
-                      values={'default': {}, 'tuned': dict(best)})
-    check = StudySpec(name=spec.name + '-validation', source=spec.source,
-                      text=spec.text, description='validation of %s' % spec.name,
-                      mode=v['mode'], base=spec.base, base_file=spec.base_file,
-                      fixed=dict(v['fixed']), axes=[gains_axis] + list(v['axes']),
-                      metrics=spec.metrics, analysis=('margins',), graph=spec.graph)
+    check = validation_spec(spec, best)
     print('tune: validating the default and the tuned values (%s mode)' % v['mode'],
           file=progress_stream or sys.stderr)
     return run_study(check, os.path.join(out, 'validation'), client=client, workers=workers,
