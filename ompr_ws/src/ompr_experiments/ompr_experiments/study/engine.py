@@ -76,10 +76,14 @@ def dask_client(workers=None, scheduler=None):
         finally:
             client.close()
         return
+    import dask
     n = int(workers or os.cpu_count() or 1)
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           host='127.0.0.1', dashboard_address='127.0.0.1:0',
-                           worker_dashboard_address=None, silence_logs=logging.ERROR)
+    # the workers' statistical profiler samples the running thread's stack every 10 ms:
+    # a cost for the cells' pure-Python loop, and no use here
+    with dask.config.set({'distributed.worker.profile.enabled': False}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address='127.0.0.1:0',
+                               worker_dashboard_address=None, silence_logs=logging.ERROR)
     client = Client(cluster)
     try:
         yield client

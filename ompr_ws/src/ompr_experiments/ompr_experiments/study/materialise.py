@@ -12,6 +12,7 @@ see the same numbers.
 
 import copy
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -107,6 +108,7 @@ def _write_atomic(path, text):
     os.replace(tmp, path)
 
 
+@functools.lru_cache(maxsize=1)
 def _per_axis_plant_fields():
     """PlantOptions fields that take a scalar or a 5-vector (the servo_plant node declares
     them as double arrays) and those that are plain floats."""
@@ -121,6 +123,7 @@ def _per_axis_plant_fields():
     return vectors, floats
 
 
+@functools.lru_cache(maxsize=64)
 def _planner_types(path, presets_file=None):
     """{planner parameter name: type of its default} for the cell's path type."""
     from ompr_contour_ctrl.core.trajectories import (SURFACE_PARAMS, TIMING_PARAMS,
@@ -134,6 +137,7 @@ def _planner_types(path, presets_file=None):
     return {name: type(s.default) for name, s in specs}
 
 
+@functools.lru_cache(maxsize=64)
 def path_type_name(path, presets_file=None):
     """The path type of a path name ('arc' -> 'arc', a preset -> its type), or None."""
     from ompr_contour_ctrl.core.trajectories import resolve_spec
