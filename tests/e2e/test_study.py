@@ -122,6 +122,23 @@ def test_running_the_study_again_runs_nothing(grid_study, cluster):
     assert len(rows_of(out)) == 4
 
 
+def test_the_report_gives_mean_p95_and_worst_per_strategy(grid_study):
+    from ompr_experiments.study.report import write_report
+    _, out, _ = grid_study
+    summary = write_report(out)
+    text = open(summary).read()
+    rows = rows_of(out)
+    for strategy in GRID['strategy']:
+        values = np.array([rows[(strategy, p)]['max_contour_error_mm'] for p in GRID['path']])
+        # numpy on the table's column: n, mean, p95 (linear), worst = max
+        assert '| %s | 2 | %.4g | %.4g | %.4g |' % (
+            strategy, values.mean(), np.percentile(values, 95), values.max()) in text
+    assert '| path | strategy | n | mean | p95 | worst |' in text
+    plots = [f for f in os.listdir(os.path.dirname(summary)) if f.endswith('.png')]
+    assert 'max_contour_error_mm_box.png' in plots
+    assert json.load(open(os.path.join(os.path.dirname(summary), 'summary.json')))
+
+
 def test_a_failing_cell_is_a_row_with_its_error_and_the_others_complete(cluster, tmp_path):
     from ompr_experiments.study.engine import run_study
     from ompr_experiments.study.spec import load_spec
@@ -178,6 +195,7 @@ def test_the_same_study_on_a_dask_scheduler_and_two_workers_gives_the_same_rows(
                               capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
         assert '4 cells run (0 failed)' in done.stdout
+        assert 'study: 4/4 done, 0 failed' in done.stderr          # progress lines on a pipe
         for pid in (p.pid for p in processes):
             assert non_loopback_addresses(pid) == []
     finally:                     # the workers first: they say goodbye to the scheduler

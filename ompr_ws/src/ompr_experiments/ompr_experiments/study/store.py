@@ -40,6 +40,7 @@ class ResultStore:
         self.cells = cells
         self.rows = {}
         self._last_table = 0.0
+        self._table_interval = 2.0
         self._check_folder(version)
         self._load()
         self._stream = open(os.path.join(self.out, 'cells.jsonl'), 'a', encoding='utf-8')
@@ -89,7 +90,7 @@ class ResultStore:
         self.rows[row['key']] = row
         self._stream.write(json.dumps(row, default=_json_default) + '\n')
         self._stream.flush()
-        if time.monotonic() - self._last_table > 2.0:
+        if time.monotonic() - self._last_table > self._table_interval:
             self.write_table()
 
     def close(self):
@@ -130,9 +131,12 @@ class ResultStore:
 
     def write_table(self):
         """DIR/results.csv from the rows so far (written whole, then renamed into place)."""
-        self._last_table = time.monotonic()
+        started = time.monotonic()
         write_csv(os.path.join(self.out, 'results.csv'), self.table_rows(),
                   first=ROW_HEAD + tuple(self.spec.swept()) + ('path', 'strategy'))
+        self._last_table = time.monotonic()
+        # a large table is rewritten less often: at most ~5 % of the client's time
+        self._table_interval = max(2.0, 20.0 * (self._last_table - started))
 
 
 def write_csv(path, rows, first=()):
