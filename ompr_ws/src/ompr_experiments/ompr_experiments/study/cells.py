@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .materialise import CellError, base_files, canonical, file_digest, materialise, split
-from .spec import RUN_OPTIONS, SpecError
+from .spec import SpecError
 
 
 @dataclass
@@ -214,5 +214,4 @@ def _where(spec, address):
     return 'fixed.%s' % address if address in spec.fixed else address
 
 
-__all__ = ['Cell', 'expand', 'check_cells', 'cell_key', 'project_version', 'axis_points',
-           'RUN_OPTIONS']
+__all__ = ['Cell', 'expand', 'check_cells', 'cell_key', 'project_version', 'axis_points']

@@ -27,7 +27,7 @@ import sys
 import yaml
 
 from .cells import check_cells, expand, project_version
-from .engine import Progress, StudyResult, _client, lost_row, run_study, task_of
+from .engine import Progress, _client, lost_row, run_study, task_of
 from .materialise import base_files, set_dotted
 from .spec import Axis, StudySpec
 from .store import ResultStore, write_csv
@@ -116,6 +116,8 @@ class _Trials:
         trial = study.ask()
         params = {a: suggest(trial, a, d) for a, d in self.spec.tune['parameters'].items()}
         cells = expand(self.spec, extra=params)
+        for cell in cells:                     # the table says which trial and values
+            cell.values = dict(trial=trial.number, **params, **cell.values)
         self.store.cells.extend(cells)
         entry = {'trial': trial, 'params': params, 'keys': {c.key for c in cells}, 'rows': {}}
         self.running[trial.number] = entry
@@ -447,7 +449,7 @@ def validation_table(folder, objective):
     columns = [c for a in axes for c in a['columns']]
     pairs = {}
     for r in rows:
-        key = tuple((c, r.get(c)) for c in columns)
+        key = tuple((c, r.get(c)) for c in columns if r.get(c) is not None)
         pairs.setdefault(key, {})[r.get('gains')] = r
     lines = ['## Validation (`%s`)' % folder, '',
              '| cell | default %s | tuned | tuned / default |' % objective,
@@ -464,4 +466,4 @@ def validation_table(folder, objective):
     return lines + ['']
 
 
-__all__ = ['tune', 'TuneError', 'TuneResult', 'StudyResult']
+__all__ = ['tune', 'TuneError', 'TuneResult', 'validation_spec', 'best_trial']
