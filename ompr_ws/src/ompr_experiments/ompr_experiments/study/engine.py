@@ -51,6 +51,12 @@ class Progress:
         return '%d/%d done, %d failed, %d from before, ETA %s, %.0f s' % (
             self.done, self.total, self.failed, self.already, eta_text, elapsed)
 
+    def close(self):
+        """End the bar's line on a terminal when the study stops before its last cell."""
+        if self.tty and self.done and self.done < self.total:
+            self.stream.write('\n')
+            self.stream.flush()
+
     def _write(self, last):
         if self.tty:
             width = 30
@@ -144,6 +150,7 @@ def run_study(spec, out, *, workers=None, scheduler=None, client=None, retry_fai
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        progress.close()
         store.close()
     return StudyResult(store, progress.done, len(cells) - len(todo), failed, interrupted)
 

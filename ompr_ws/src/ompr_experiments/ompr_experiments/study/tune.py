@@ -211,6 +211,7 @@ def tune(spec, out, *, trials=None, workers=None, scheduler=None, client=None,
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        progress.close()
         store.close()
     result = _outputs(study, spec, store.out, interrupted)
     if validate and t['validate'] and result.best is not None and not interrupted:
