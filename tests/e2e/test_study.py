@@ -201,7 +201,11 @@ def test_the_same_study_on_a_dask_scheduler_and_two_workers_gives_the_same_rows(
     finally:                     # the workers first: they say goodbye to the scheduler
         for process in processes[1:] + processes[:1]:
             process.terminate()
-            process.wait(timeout=60)
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:    # never leave a process behind
+                process.kill()
+                process.wait(timeout=30)
     remote, local = rows_of(out), rows_of(local_out)
     assert sorted(remote) == sorted(local)
     for cell, row in remote.items():
