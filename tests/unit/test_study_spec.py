@@ -68,7 +68,7 @@ def test_a_bad_spec_is_refused_naming_file_key_and_reason(tmp_path, changes, key
 @pytest.mark.parametrize('changes, key, reason', [
     # a planner parameter that the cell's path type does not have (the planner's check)
     ({'fixed': {'path': 'arc', 'trajectory_planner.arc.sweeep': 1.0}}, 'cell 0',
-     "invalid parameter 'arc.sweeep'"),
+     'arc.sweeep: 1.0: not a parameter of path type arc'),
     # a key the gains file does not have (the controller config's own check)
     ({'fixed': {'path': 'arc'},
       'axes': [{'grid': {'gains.strategies.ff_ccc.cross_coupling_controller.kpp': [1.0]}}]},
