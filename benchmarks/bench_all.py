@@ -69,15 +69,17 @@ def _python_loop_s():
     return round(best, 3)
 
 
-def _arc_params(folder, sim_seconds, name):
+def _arc_params(folder, sim_seconds, name, plant=None):
     """A parameter file: the paper's arc (R 200 mm, 20 s per turn) for sim_seconds - 0.5 s
-    of reference (+ the plant's 0.5 s settle time)."""
+    of reference (+ the plant's 0.5 s settle time); `plant`: servo_plant parameters."""
     duration = sim_seconds - 0.5
     path = os.path.join(folder, name)
+    params = {'trajectory_planner': {'ros__parameters': {
+        'arc.sweep': 2.0 * math.pi * duration / 20.0, 'duration': float(duration)}}}
+    if plant:
+        params['servo_plant'] = {'ros__parameters': dict(plant)}
     with open(path, 'w', encoding='utf-8') as stream:
-        yaml.safe_dump({'trajectory_planner': {'ros__parameters': {
-            'arc.sweep': 2.0 * math.pi * duration / 20.0, 'duration': float(duration)}}},
-            stream)
+        yaml.safe_dump(params, stream)
     return path
 
 
@@ -218,7 +220,10 @@ SOAK = re.compile(r'late (\d+), missing (\d+), stale (\d+), held (\d+), overruns
 
 
 def realtime_soak(work, seconds):
-    params = _arc_params(work, seconds, 'soak.yaml')
+    # The soak counts the deadline misses of the whole run: the plant must neither stop on
+    # their share nor on a hold (its defaults stop a real-time run on either).
+    params = _arc_params(work, seconds, 'soak.yaml', plant={'deadline_miss_limit': 1.0,
+                                                             'stale_command_limit': 60.0})
     out = os.path.join(work, 'soak')
     r = bench_lockstep.run_graph('arc', 'ff_ccc', None, out, params=params, mode='realtime')
     match = SOAK.search(r['log'])

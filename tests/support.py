@@ -4,6 +4,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import time
 
 import psutil
 
@@ -63,3 +64,57 @@ class DomainPool:
 
     def close(self):
         self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+class ScriptRun:
+    """scripts/run_experiment.sh in the background (`--quiet`), its work directory (the
+    node logs while the graph runs) under `tmp`/work."""
+
+    SCRIPT = REPO / 'scripts' / 'run_experiment.sh'
+
+    def __init__(self, tmp, *args, domain=None):
+        self.work = tmp / 'work'
+        self.work.mkdir(exist_ok=True)
+        env = dict(os.environ, TMPDIR=str(self.work))
+        if domain is not None:
+            env['ROS_DOMAIN_ID'] = str(domain)
+        self.process = subprocess.Popen([str(self.SCRIPT), *map(str, args), '--quiet'],
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                        text=True, env=env)
+
+    def log(self, node):
+        for folder in self.work.glob('ompr_run.*'):
+            path = folder / (node + '.log')
+            if path.exists():
+                return path.read_text(errors='replace')
+        return ''
+
+    def wait_for(self, node, text, timeout=120.0):
+        """Whether `text` appeared in the node's log before the run ended or `timeout`."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log(node):
+                return True
+            if self.process.poll() is not None:
+                return False
+            time.sleep(0.05)
+        return False
+
+    def node_processes(self, node):
+        """psutil.Process of every process of the run whose command line names `node`."""
+        try:
+            children = psutil.Process(self.process.pid).children(recursive=True)
+        except psutil.NoSuchProcess:
+            return []
+        out = []
+        for child in children:
+            try:
+                if any(part.endswith('/' + node) or part == node for part in child.cmdline()):
+                    out.append(child)
+            except psutil.NoSuchProcess:
+                continue
+        return out
+
+    def finish(self, timeout=240):
+        out, err = self.process.communicate(timeout=timeout)
+        return self.process.returncode, out, err

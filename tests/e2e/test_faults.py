@@ -24,16 +24,15 @@ import subprocess
 import time
 
 import numpy as np
-import psutil
 import pytest
 import yaml
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
-from support import REPO, DomainPool
+from support import DomainPool, ScriptRun
 
 pytestmark = pytest.mark.e2e
 
-SCRIPT = REPO / 'scripts' / 'run_experiment.sh'
+SCRIPT = ScriptRun.SCRIPT
 PERIOD_NS = 1_000_000
 
 
@@ -67,51 +66,13 @@ def _stop_left_runs():
                 run.process.kill()
 
 
-class Run:
-    """scripts/run_experiment.sh in the background, its work directory under `tmp`."""
+class Run(ScriptRun):
+    """support.ScriptRun, stopped after the test if it still runs."""
 
     def __init__(self, tmp, *args, domain=None, stop_after_test=True):
-        self.work = tmp / 'work'
-        self.work.mkdir(exist_ok=True)
-        env = dict(os.environ, TMPDIR=str(self.work))
-        if domain is not None:
-            env['ROS_DOMAIN_ID'] = str(domain)
-        self.process = subprocess.Popen([str(SCRIPT), *map(str, args), '--quiet'],
-                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                        text=True, env=env)
+        super().__init__(tmp, *args, domain=domain)
         if stop_after_test:
             _LIVE_RUNS.append(self)
-
-    def log(self, node):
-        for folder in self.work.glob('ompr_run.*'):
-            path = folder / (node + '.log')
-            if path.exists():
-                return path.read_text(errors='replace')
-        return ''
-
-    def wait_for(self, node, text, timeout=120.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.log(node):
-                return True
-            if self.process.poll() is not None:
-                return False
-            time.sleep(0.05)
-        return False
-
-    def node_processes(self, node):
-        try:
-            children = psutil.Process(self.process.pid).children(recursive=True)
-        except psutil.NoSuchProcess:
-            return []
-        out = []
-        for child in children:
-            try:
-                if any(part.endswith('/' + node) or part == node for part in child.cmdline()):
-                    out.append(child)
-            except psutil.NoSuchProcess:
-                continue
-        return out
 
     def kill_node(self, node):
         """SIGKILL the node's process group (what a crash of its whole process tree does)."""
@@ -119,10 +80,6 @@ class Run:
         assert groups, 'no process of %s found' % node
         for group in groups:
             os.killpg(group, signal.SIGKILL)
-
-    def finish(self, timeout=240):
-        out, err = self.process.communicate(timeout=timeout)
-        return self.process.returncode, out, err
 
 
 def bag_tool(*args, timeout=120):

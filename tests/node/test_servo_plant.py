@@ -1,5 +1,6 @@
 """The servo_plant node in-process against a test node acting as the controller: lock-step
-answering, the missing-command fault, rejected bad commands, real-time holding, startup
+answering, the missing-command fault, rejected bad commands, the real-time handshake and
+its named stops (hold, deadline misses), startup
 timeout, and a clean SIGTERM of the process."""
 
 import os
@@ -248,23 +249,69 @@ def test_startup_timeout_without_a_reference(graph, spin_until):
     assert not g.controller.states
 
 
-def test_realtime_holds_on_stale_commands_and_reports(graph, spin_until):
-    g = graph(policy=lambda k: 'skip' if k >= 10 else None, mode='realtime',
-              stale_command_limit=0.005, diagnostics_period=0.05)
+def test_realtime_starts_its_clock_only_when_state_0_is_answered(graph, spin_until):
+    """The readiness handshake: state 0 is republished until the controller answers it (here
+    only at its third sight), and only then do the wall-clock periods start: no period
+    without a command, no hold."""
+    sights = []
+
+    def policy(k):
+        if k == 0:
+            sights.append(k)
+            return 'skip' if len(sights) < 3 else None
+        return None
+    g = graph(policy=policy, mode='realtime', republish_period=0.02,
+              deadline_miss_limit=1.0, stale_command_limit=1.0)
     g.controller.send_reference()
     assert spin_until(g.executor, lambda: g.plant.done, 60.0)
-    assert g.plant.exit_code == 0                        # real time keeps going, holding
+    assert g.plant.exit_code == 0
     assert spin_until(g.executor, lambda: FINAL_STEP in g.controller.states, 5.0)
+    assert len(sights) == 3 and g.plant.stats['republished'] >= 2
+    first_later = next(i for i, stamp in enumerate(g.controller.stamps) if stamp > 0)
+    assert g.controller.stamps[:first_later] == [0] * first_later and first_later >= 3
     st = g.plant.stats
-    assert st['stale'] > 0 and st['held'] > 0
-    assert spin_until(g.executor, lambda: any(f.code == 'stale_command'
+    assert st['missing'] == 0 and st['held'] == 0 and st['applied'] == FINAL_STEP
+
+
+def test_realtime_stops_when_the_plant_has_to_hold(graph, spin_until):
+    g = graph(policy=lambda k: 'skip' if k >= 10 else None, mode='realtime',
+              stale_command_limit=0.005, deadline_miss_limit=1.0, diagnostics_period=0.05)
+    g.controller.send_reference()
+    assert spin_until(g.executor, lambda: g.plant.done, 60.0)
+    assert g.plant.exit_code == 1
+    assert spin_until(g.executor, lambda: any(f.code == 'realtime_hold'
                                               for f in g.controller.faults), 5.0)
+    fault = [f for f in g.controller.faults if f.code == 'realtime_hold'][0]
+    assert fault.severity == Fault.SEVERITY_STOP and fault.node == 'servo_plant'
+    assert 'the plant had to hold at step' in fault.message
+    st = g.plant.stats
+    assert st['stale'] == 1 and st['held'] == 1 and st['late'] >= 5
     assert spin_until(g.executor, lambda: any(
-        kv.key == 'stale' for d in g.controller.diagnostics for s in d.status
-        for kv in s.values), 5.0)
+        kv.key == 'worst_late_steps' and int(kv.value) >= 6 for d in g.controller.diagnostics
+        for s in d.status for kv in s.values), 5.0)
     last = max(g.controller.states)
-    assert last == FINAL_STEP
-    assert np.max(np.abs(g.controller.states[last][2][:3])) < 1e-3   # held: braked
+    assert np.max(np.abs(g.controller.states[last][2][:3])) < 1e-5   # braked to rest
+
+
+def test_realtime_stops_on_more_deadline_misses_than_allowed(graph, spin_until):
+    """Every odd state unanswered: the plant applies the previous command (late by one
+    step) in every second period, more than deadline_miss_limit 0.1 of 40 periods allow."""
+    g = graph(policy=lambda k: 'skip' if k % 2 else None, mode='realtime',
+              stale_command_limit=1.0, deadline_miss_limit=0.1)
+    g.controller.send_reference()
+    assert spin_until(g.executor, lambda: g.plant.done, 60.0)
+    assert g.plant.exit_code == 1
+    assert g.plant.allowed_misses == 4
+    st = g.plant.stats
+    # it stops at the first miss beyond the allowed 4 (more when this busy machine delays
+    # an answer further: no hold within stale_command_limit 1 s)
+    assert st['late'] == 5 and st['missing'] == 0 and st['held'] == 0
+    assert st['worst_late_steps'] >= 1
+    assert spin_until(g.executor, lambda: any(f.code == 'deadline_misses'
+                                              for f in g.controller.faults), 5.0)
+    fault = [f for f in g.controller.faults if f.code == 'deadline_misses'][0]
+    assert fault.severity == Fault.SEVERITY_STOP
+    assert '5 control periods missed their deadline' in fault.message
 
 
 def test_process_exits_cleanly_on_sigterm(ros_domain_id):

@@ -64,15 +64,88 @@ def passes_line(m, limit=12):
     return 'max contour error per pass (mm): ' + ', '.join(items)
 
 
+# The plant's real-time figures on /diagnostics (servo_plant._values), in report order;
+# numbers as the plant formats them.
+_DEADLINE_KEYS = ('step', 'final_step', 'late', 'missing', 'stale', 'held', 'overruns',
+                  'deadline_misses', 'deadline_misses_allowed', 'deadline_miss_limit',
+                  'worst_late_steps', 'worst_lag_ms', 'latency_ms.mean', 'latency_ms.p50',
+                  'latency_ms.p99', 'latency_ms.max')
+
+
+def realtime_deadlines(bag):
+    """The real-time deadline figures of a run, or None for a lock-step / batch run.
+
+    From the last /diagnostics status of the plant in the bag (it publishes one when the
+    run ends, complete or stopped): counts of late, missing, stale and held commands,
+    overruns, deadline misses against the allowed number, the worst lateness (steps) and
+    lag behind the wall clock (ms), command latency; plus `stopped_by` and `stop_reason`,
+    the code and text of the first stop fault (/ompr/fault, severity stop) if any.
+    """
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from diagnostic_msgs.msg import DiagnosticArray
+    from ompr_experiments.bag_reader import mcap_file
+    from ompr_msgs.msg import Fault
+    values, stop = None, None
+    try:
+        with open(mcap_file(bag), 'rb') as stream:
+            for _, channel, message in make_reader(stream).iter_messages(
+                    topics=['/diagnostics', '/ompr/fault']):
+                if channel.topic == '/ompr/fault':
+                    fault = deserialize_message(message.data, Fault)
+                    if fault.severity == Fault.SEVERITY_STOP and stop is None:
+                        stop = fault
+                    continue
+                for status in deserialize_message(message.data, DiagnosticArray).status:
+                    if status.hardware_id == 'ompr_sim_plant':
+                        values = {kv.key: kv.value for kv in status.values}
+                        values['message'] = status.message
+    except Exception as error:     # the mcap reader and rclpy raise several exception types
+        raise SystemExit(_fail('report', 'cannot read /diagnostics of %s: %s' % (bag, error)))
+    if not values or values.get('mode') != 'realtime':
+        return None
+    out = {}
+    for key in _DEADLINE_KEYS:
+        if values.get(key, '') != '':
+            text = values[key]
+            out[key.replace('.', '_')] = float(text) if '.' in text or 'e' in text \
+                else int(text)
+    out['status'] = values['message']
+    out['stopped_by'] = stop.code if stop is not None else None
+    out['stop_reason'] = stop.message if stop is not None else None
+    return out
+
+
+def deadline_line(d):
+    """The real-time figures in one line."""
+    text = ('real time: late %d, missing %d, stale %d, held %d, overruns %d; deadline '
+            'misses %d (allowed %s); worst lateness %d steps, worst lag %.3f ms' % (
+                d.get('late', 0), d.get('missing', 0), d.get('stale', 0), d.get('held', 0),
+                d.get('overruns', 0), d.get('deadline_misses', 0),
+                d.get('deadline_misses_allowed', '?'), d.get('worst_late_steps', 0),
+                d.get('worst_lag_ms', 0.0)))
+    if 'latency_ms_p99' in d:
+        text += '; command latency p50 %.3f / p99 %.3f / max %.3f ms' % (
+            d['latency_ms_p50'], d['latency_ms_p99'], d['latency_ms_max'])
+    if d.get('stopped_by'):
+        text += '; STOPPED (%s): %s' % (d['stopped_by'], d['stop_reason'])
+    return text
+
+
 def report(args):
     data = _read('report', args.bag)
     m = metrics.run_metrics(data, os.path.abspath(args.bag))
+    deadlines = realtime_deadlines(args.bag) if data.run.get('mode') == 'realtime' else None
+    if deadlines is not None:
+        m['realtime'] = deadlines
     if args.json:
         print(json.dumps(m, indent=2))
     elif args.brief:
         print('%s %s: %s' % (m['path'], m['strategy'], brief_line(m)))
         if m.get('passes'):
             print('  %s' % passes_line(m))
+        if deadlines is not None:
+            print('  %s' % deadline_line(deadlines))
     else:
         print('bag:       %s' % m['bag'])
         for key in ('run_id', 'path', 'strategy', 'mode', 'seed', 'control_rate'):
@@ -93,6 +166,8 @@ def report(args):
             if 'settle_max_contour_error_mm' in m:
                 print('  settle after the last pass (tool lifted, not in the figures above): '
                       'max %.6f' % m['settle_max_contour_error_mm'])
+        if deadlines is not None:
+            print(deadline_line(deadlines))
     return 0
 
 

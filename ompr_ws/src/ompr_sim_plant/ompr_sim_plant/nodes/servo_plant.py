@@ -13,9 +13,13 @@ Lock-step: state k is published, the command with step_index k is applied over
 [kT, (k+1)T), state k+1 is published; while waiting, state k is republished every
 republish_period; no command within command_timeout: brake, Fault, exit 1. After the
 last reference sample + settle_time: final state, summary, exit 0.
-Real time: a steady wall-clock timer at T steps the plant with the latest command; late,
-missing and stale commands are counted (/diagnostics, log); a command older than
-stale_command_limit makes the plant hold (brake) until fresh commands come again.
+Real time: the same start as lock-step (state 0 is published, and republished, until the
+controller has answered it: the readiness handshake), then a steady wall-clock timer at T
+steps the plant with the latest command. Late and missing commands are deadline misses,
+counted with the stale ones and the worst lateness (/diagnostics, log). The run stops with
+a Fault (brake, exit 1) when the plant has to hold (the latest command is older than
+stale_command_limit: 'realtime_hold') or when more than deadline_miss_limit of the run's
+periods missed their deadline ('deadline_misses').
 Commands with NaN/Inf, a wrong size, an unknown mode or a future step index, and bytes
 that are no ServoCommand at all, are rejected and logged, never applied; older step
 indices are ignored.
@@ -75,7 +79,8 @@ _ARRAY_OPTIONS = {
 PARAMETER_NAMES = ('robot_file', 'mode', 'control_rate', 'inner_steps', 'dynamics_interval',
                    'command_timeout', 'startup_timeout', 'republish_period',
                    'expected_subscribers', 'settle_time', 'stale_command_limit', 'brake_time',
-                   'diagnostics_period', 'seed', 'mass_scale', 'mismatch_std') + \
+                   'deadline_miss_limit', 'diagnostics_period', 'seed', 'mass_scale',
+                   'mismatch_std') + \
     tuple(_ARRAY_OPTIONS)
 
 
@@ -111,6 +116,7 @@ class ServoPlantNode(Node):
         self.expected_subscribers = p('expected_subscribers').value
         self.settle_time = p('settle_time').value
         self.stale_command_limit = p('stale_command_limit').value
+        self.deadline_miss_limit = p('deadline_miss_limit').value
         self.brake_time = p('brake_time').value
         options = PlantOptions(
             control_period=self.T, inner_steps=p('inner_steps').value, seed=p('seed').value,
@@ -156,13 +162,16 @@ class ServoPlantNode(Node):
         self.last_publish = None
         self.next_progress = 1
         self.stats = dict(commands=0, applied=0, rejected=0, ignored_old=0, future=0,
-                          republished=0, late=0, missing=0, stale=0, held=0, overruns=0)
+                          republished=0, late=0, missing=0, stale=0, held=0, overruns=0,
+                          worst_late_steps=0)
+        self.clock_started = None       # real time: wall time of the first timer period
+        self.worst_lag = 0.0            # real time: s the steps fell behind the wall clock
+        self.allowed_misses = None      # real time: deadline misses the run may have
         self.reject_codes = {}
         self.latencies = []
         self.publish_times = {}
         self.latest = None              # real time: the latest valid command
         self.latest_time = None
-        self.holding = False
         self.fault_codes = set()
         self.max_effort = np.zeros(len(AXIS_NAMES))
 
@@ -220,6 +229,11 @@ class ServoPlantNode(Node):
             description='Real time: a latest command older than this (s of sim time) makes '
                         'the plant hold', read_only=True,
             floating_point_range=_float_range(0.0, 60.0)))
+        d('deadline_miss_limit', 0.05, ParameterDescriptor(
+            description='Real time: the largest share of the run\'s control periods whose '
+                        'command may come late (older than the step) or not at all; one more '
+                        'stops the run (Fault deadline_misses, exit 1)', read_only=True,
+            floating_point_range=_float_range(0.0, 1.0)))
         d('brake_time', 2.0, ParameterDescriptor(
             description='On a fault: sim seconds at most to brake to rest', read_only=True,
             floating_point_range=_float_range(0.0, 60.0)))
@@ -283,9 +297,10 @@ class ServoPlantNode(Node):
                 self.fail('startup_timeout', '%s within startup_timeout = %g s'
                           % (what, self.startup_timeout), brake=False)
             return
-        if self.phase == _RUNNING and self.mode == 'lockstep':
+        if self.phase == _RUNNING and (self.lockstep or self.clock_started is None):
             # The first command may take the controller's start-up (its own reference,
-            # compiled kernels, discovery of the recorder): startup_timeout covers it.
+            # compiled kernels, discovery of the recorder): startup_timeout covers it. In
+            # real time this is the readiness handshake: state 0 until it is answered.
             limit, name = (self.startup_timeout, 'startup_timeout') if self.k == 0 and \
                 self.startup_timeout > 0 else (self.command_timeout, 'command_timeout')
             if now - self.state_time > limit:
@@ -302,13 +317,26 @@ class ServoPlantNode(Node):
         self.k = 0
         self.phase = _RUNNING
         self.started = now
+        self.allowed_misses = int(math.floor(self.deadline_miss_limit * self.final_step
+                                             + 1e-9))
         self.publish_state()
         self.get_logger().info('started at rest at the first reference pose: state 0 '
-                               'published')
+                               'published%s' % ('' if self.lockstep else
+                                                '; the wall clock starts when it is answered'))
         if self.final_step == 0:
             self.finish()
-        elif self.step_timer is not None:
-            self.step_timer.reset()
+
+    def start_clock(self):
+        """Real time: the controller answered state 0 (it holds the joint reference, and
+        with wait_for_recorder the recorder records): start the wall-clock periods."""
+        now = time.monotonic()
+        self.clock_started = now
+        self.step_timer.reset()
+        self.get_logger().info(
+            'real time started: state 0 answered %.3f s after it was first published; '
+            'deadline misses allowed: %d of %d periods (deadline_miss_limit %g)'
+            % (now - self.started, self.allowed_misses, self.final_step,
+               self.deadline_miss_limit))
 
     # ---------------------------------------------------------------------- commands
     def _reject(self, code, text, k):
@@ -372,12 +400,14 @@ class ServoPlantNode(Node):
             return
         self.command_reader.keep()
         sent = self.publish_times.get(idx)
-        if sent is not None:
+        if sent is not None and self.clock_started is not None:   # not the handshake's
             self.latencies.append(time.monotonic() - sent)
             if len(self.latencies) > 100000:
                 del self.latencies[:50000]
         self.latest = command
         self.latest_time = time.monotonic()
+        if self.clock_started is None and idx == 0:
+            self.start_clock()
 
     def advance(self, command):
         """Apply `command` (or hold with None) for step k and publish state k + 1; a bad
@@ -394,38 +424,49 @@ class ServoPlantNode(Node):
             self.finish()
 
     def on_realtime_step(self):
+        """One wall-clock period: apply the latest valid command to step k. A command older
+        than the step is late and an absent one missing (deadline misses); one older than
+        stale_command_limit makes the plant hold, which stops the run (a real drive would
+        have braked: the figures of such a run are not the controller's)."""
         if self.phase != _RUNNING:
             return
         k = self.k
         command = self.latest
-        if command is None:
-            self.stats['missing'] += 1
-        elif command.step_index < k:
-            self.stats['late'] += 1
-        if command is not None and (k - command.step_index) * self.T > \
-                self.stale_command_limit:
-            self.stats['stale'] += 1
-            if not self.holding:
-                self.raise_fault('stale_command', 'the latest command (step %d) is %d steps '
-                                 'old at step %d (limit %g s): holding'
-                                 % (command.step_index, k - command.step_index, k,
-                                    self.stale_command_limit), Fault.SEVERITY_HOLD, k)
-            self.holding = True
-            command = None
-        elif command is None:
-            if not self.holding and k > 0:
-                self.raise_fault('missing_command', 'no command at step %d: holding' % k,
-                                 Fault.SEVERITY_HOLD, k)
-            self.holding = True
-        elif self.holding:
-            self.holding = False
-            self.get_logger().info('fresh commands again at step %d: running' % k)
-        if command is None:
-            self.stats['held'] += 1
+        stats = self.stats
+        lag = time.monotonic() - (self.clock_started + (k + 1) * self.T)
+        if lag > self.worst_lag:
+            self.worst_lag = lag
+        if command is None or command.step_index < k:
+            if command is None:
+                stats['missing'] += 1
+            else:
+                stats['late'] += 1
+                stats['worst_late_steps'] = max(stats['worst_late_steps'],
+                                                k - command.step_index)
+            if command is None or (k - command.step_index) * self.T > \
+                    self.stale_command_limit:
+                if command is not None:
+                    stats['stale'] += 1
+                stats['held'] += 1
+                self.fail('realtime_hold', 'the plant had to hold at step %d: %s (real '
+                          'time needs a command every %g s; stale_command_limit %g s)' % (
+                              k, 'no command yet' if command is None else
+                              'the latest command is that of step %d, %d steps old' % (
+                                  command.step_index, k - command.step_index),
+                              self.T, self.stale_command_limit))
+                return
+            misses = stats['late'] + stats['missing']
+            if misses > self.allowed_misses:
+                self.fail('deadline_misses', '%d control periods missed their deadline by '
+                          'step %d (late or missing commands), more than deadline_miss_limit '
+                          '%g of the run\'s %d periods allows (%d); worst lateness %d steps'
+                          % (misses, k, self.deadline_miss_limit, self.final_step,
+                             self.allowed_misses, stats['worst_late_steps']))
+                return
         start = time.monotonic()
         self.advance(command)
         if time.monotonic() - start > self.T:
-            self.stats['overruns'] += 1
+            stats['overruns'] += 1
 
     # ---------------------------------------------------------------------- outputs
     def publish_state(self, republish=False):
@@ -452,7 +493,7 @@ class ServoPlantNode(Node):
         if self.final_step and self.k * 10 >= self.next_progress * self.final_step:
             while self.k * 10 >= self.next_progress * self.final_step:
                 self.next_progress += 1
-            wall = time.monotonic() - self.started
+            wall = time.monotonic() - (self.clock_started or self.started)
             self.get_logger().info('step %d/%d (%d %%), sim %.3f s, wall %.2f s (%.2f sim s '
                                    'per wall s)' % (self.k, self.final_step,
                                                     100 * self.k // self.final_step,
@@ -464,6 +505,12 @@ class ServoPlantNode(Node):
         values = [('mode', self.mode), ('phase', self.phase), ('step', self.k),
                   ('final_step', self.final_step), ('sim_time', '%.6f' % (self.k * self.T))]
         values += [(name, st[name]) for name in sorted(st)]
+        if not self.lockstep:
+            values += [('deadline_misses', st['late'] + st['missing']),
+                       ('deadline_miss_limit', '%g' % self.deadline_miss_limit),
+                       ('deadline_misses_allowed', self.allowed_misses
+                        if self.allowed_misses is not None else ''),
+                       ('worst_lag_ms', '%.3f' % (self.worst_lag * 1e3))]
         values += [('rejected.' + code, n) for code, n in sorted(self.reject_codes.items())]
         if self.latencies:
             lat = np.array(self.latencies[-10000:]) * 1e3
@@ -480,13 +527,13 @@ class ServoPlantNode(Node):
         status = DiagnosticStatus()
         status.name = '%s: plant' % self.get_name()
         status.hardware_id = 'ompr_sim_plant'
-        problems = self.stats['rejected'] + self.stats['stale'] + self.stats['missing']
+        problems = self.stats['rejected'] + self.stats['late'] + self.stats['missing']
         if self.exit_code not in (None, 0):
             status.level = DiagnosticStatus.ERROR
             status.message = 'stopped on a fault'
-        elif problems or self.holding:
+        elif problems:
             status.level = DiagnosticStatus.WARN
-            status.message = 'holding' if self.holding else '%d command problem(s)' % problems
+            status.message = '%d command problem(s)' % problems
         else:
             status.level = DiagnosticStatus.OK
             status.message = self.phase
@@ -507,7 +554,7 @@ class ServoPlantNode(Node):
 
     # ---------------------------------------------------------------------- the end
     def _summary(self):
-        wall = time.monotonic() - (self.started or self.created)
+        wall = time.monotonic() - (self.clock_started or self.started or self.created)
         st = self.stats
         text = ('%d steps (%.3f s sim) in %.2f s wall (%.2f sim s per wall s); commands %d, '
                 'applied %d, rejected %d, ignored (older) %d, republished states %d'
@@ -522,6 +569,8 @@ class ServoPlantNode(Node):
                 text += ('; command latency mean %.3f ms, p50 %.3f ms, p99 %.3f ms, max %.3f '
                          'ms' % (lat.mean(), np.percentile(lat, 50), np.percentile(lat, 99),
                                  lat.max()))
+            text += '; worst lateness %d steps, worst lag behind the wall clock %.3f ms' % (
+                st['worst_late_steps'], self.worst_lag * 1e3)
         text += '; max |effort| %s' % np.array2string(self.max_effort, precision=1)
         return text
 
@@ -561,7 +610,7 @@ class ServoPlantNode(Node):
         self.get_logger().error('%s: %s' % (code, text))
         self.raise_fault(code, text, Fault.SEVERITY_STOP)
         self.publish_diagnostics()
-        self.get_logger().error('run stopped: %s' % self._summary())
+        self.get_logger().error('run stopped (%s): %s' % (code, self._summary()))
         self.done = True
 
 
