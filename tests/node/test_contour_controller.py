@@ -180,6 +180,7 @@ def test_states_before_the_reference_are_not_answered(ros_context, spin_until):
 
 
 def test_unknown_strategy_is_refused(ros_context):
-    with pytest.raises(ValueError, match="parameter 'strategy': unknown strategy 'mpc'"):
+    with pytest.raises(ValueError, match="parameter strategy of node contour_controller: "
+                       "'mpc' is not one of pid, ccc, ff_ccc, ff_ccc_ilc"):
         ContourControllerNode(context=ros_context,
                               parameter_overrides=[Parameter('strategy', value='mpc')])

@@ -25,8 +25,11 @@ def _env(domain):
 
 
 @pytest.mark.parametrize('node, key, value, expected', [
-    ('contour_controller', 'strategy', 'bogus', "unknown strategy 'bogus'"),
+    ('contour_controller', 'strategy', 'bogus', "strategy of node contour_controller: "
+     "'bogus' is not one of pid, ccc, ff_ccc, ff_ccc_ilc"),
     ('servo_plant', 'sead', 3, "unknown parameter 'sead'"),
+    ('servo_plant', 'mass_scale', 'heavy', "mass_scale of node servo_plant: 'heavy' is a "
+     "string; must be a double in [0.1, 10]"),
 ])
 def test_a_bad_parameter_of_either_node_is_named_with_its_node(ros_domain_id, tmp_path,
                                                                node, key, value, expected):

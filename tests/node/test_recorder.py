@@ -224,7 +224,8 @@ def test_refuses_a_non_empty_output(ros_context, tmp_path):
 
 
 @pytest.mark.parametrize('overrides, message', [
-    ({'capture': 'polling'}, "capture must be 'thread' or 'executor'"),
+    ({'capture': 'polling'}, "capture of node recorder: 'polling' is not one of thread, "
+                             "executor"),
     ({'robot_file': '/no/such/robot.yaml'}, 'cannot read robot file /no/such/robot.yaml'),
 ])
 def test_bad_parameters(ros_context, tmp_path, overrides, message):

@@ -26,6 +26,7 @@ setup(
             'doctor = ompr_experiments.nodes.doctor:main',
             'recorder = ompr_experiments.nodes.recorder:main',
             'bag_tool = ompr_experiments.cli.bag_tool:main',
+            'catalog = ompr_experiments.cli.catalog:main',
             'batch = ompr_experiments.cli.batch:main',
             'plant_and_controller = ompr_experiments.nodes.plant_and_controller:main',
         ],

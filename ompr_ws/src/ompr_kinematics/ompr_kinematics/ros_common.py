@@ -38,6 +38,10 @@ import sys
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
                        QoSReliabilityPolicy)
 
+# rclpy's own parameter names and the unknown-name check live with the parameter tables
+# (ompr_kinematics.parameter_table: pure, no rclpy).
+from .parameter_table import ROS_OWN_PARAMETERS, unknown_parameters
+
 __all__ = ['LATCHED', 'STREAM', 'CLOCK_QOS', 'FAULT_QOS', 'DIAGNOSTICS_QOS',
            'ROS_OWN_PARAMETERS', 'UnknownParameterError', 'unknown_parameters',
            'check_parameters', 'make_executor', 'spin_node', 'run_node']
@@ -64,12 +68,6 @@ DIAGNOSTICS_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
                              durability=QoSDurabilityPolicy.VOLATILE)
 
 # ---------------------------------------------------------------------------- parameters
-# Declared by rclpy itself (time source, type description service), or by rclpy when a
-# publisher/subscription enables QoS overrides.
-ROS_OWN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
-_ROS_OWN_PREFIXES = ('qos_overrides.',)
-
-
 class UnknownParameterError(ValueError):
     """A parameter given to a node that the node does not have."""
 
@@ -79,12 +77,6 @@ class UnknownParameterError(ValueError):
         self.known = sorted(known)
         super().__init__('unknown parameter %r for node %s (a typo? its parameters: %s)'
                          % (key, node_name, ', '.join(self.known)))
-
-
-def unknown_parameters(overrides, declared):
-    """The sorted names of `overrides` that are neither in `declared` nor rclpy's own."""
-    return sorted(name for name in set(overrides) - set(declared) - ROS_OWN_PARAMETERS
-                  if not name.startswith(_ROS_OWN_PREFIXES))
 
 
 def check_parameters(node, extra=()):

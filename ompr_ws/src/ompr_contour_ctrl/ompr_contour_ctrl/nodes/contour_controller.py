@@ -17,13 +17,13 @@ import math
 import sys
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM, check_parameters, run_node
 from ompr_kinematics.wire import STAMP_FIELDS, CdrError, JointStateReader, MessageImage
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
@@ -33,9 +33,28 @@ from ompr_contour_ctrl.core.controller_config import (STRATEGIES, ControllerConf
                                                       load_controller_config)
 
 FAULTS = FAULT_QOS
-# Every parameter the node declares (prepare_run checks parameter files against it before
-# any node starts; tests/node/test_unknown_parameters.py keeps it in sync).
-PARAMETER_NAMES = ('strategy', 'robot_file', 'gains_file', 'control_rate', 'wait_for_recorder')
+NODE_NAME = 'contour_controller'
+# The node's parameters (declared at once; prepare_run checks parameter files against
+# the table before any node starts; ompr_experiments.cli.catalog lists it).
+STRATEGY_DESCRIPTIONS = {
+    'pid': "three-loop servos only, per axis (the paper's traditional PID)",
+    'ccc': 'plus cross-coupling contour compensation (Fig. 7, eqs. 37-44)',
+    'ff_ccc': 'plus speed and dynamic (torque) feedforward (Fig. 7)',
+    'ff_ccc_ilc': 'ff_ccc plus iterative learning across the passes of a multi-pass '
+                  'reference (docs/ilc.md)',
+}
+PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('strategy', 'ff_ccc', 'Control strategy: %s' % '; '.join(
+        '%s: %s' % (name, STRATEGY_DESCRIPTIONS[name]) for name in STRATEGIES),
+        choices=STRATEGIES),
+    Param('robot_file', '', 'Robot description YAML (empty: the package default)'),
+    Param('gains_file', '', 'Controller gains YAML (empty: the package default)'),
+    Param('control_rate', 1000.0, "Control rate; must equal the plant's", unit='Hz',
+          range=(10.0, 20000.0)),
+    Param('wait_for_recorder', False, 'Answer the first joint state only once a recorder '
+          'subscribes to both output topics (so the bag holds every command)'),
+])
+PARAMETER_NAMES = PARAMETERS.names
 _AXIS_LIST = list(AXIS_NAMES)
 _STAMP_FIELDS = dict(STAMP_FIELDS, step_index=('step_index', 'u8', 1))
 _COMMAND_FIELDS = ('position_reference', 'compensation', 'velocity_feedforward',
@@ -49,37 +68,19 @@ class ContourControllerNode(Node):
     """Thin adapter: parameters and messages in, ContourController.step, messages out."""
 
     def __init__(self, **kwargs):
-        super().__init__('contour_controller', **kwargs)
-        self.declare_parameter('strategy', 'ff_ccc', ParameterDescriptor(
-            description='Control strategy: pid (three-loop servos only), ccc (plus '
-                        'cross-coupling contour compensation), ff_ccc (plus speed and '
-                        'dynamic feedforward)', read_only=True))
-        self.declare_parameter('robot_file', '', ParameterDescriptor(
-            description='Robot description YAML (empty: the package default)', read_only=True))
-        self.declare_parameter('gains_file', '', ParameterDescriptor(
-            description='Controller gains YAML (empty: the package default)', read_only=True))
-        self.declare_parameter('control_rate', 1000.0, ParameterDescriptor(
-            description='Control rate in Hz; must equal the plant\'s', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=10.0, to_value=20000.0)]))
-        self.declare_parameter('wait_for_recorder', False, ParameterDescriptor(
-            description='Answer the first joint state only once a recorder subscribes to '
-                        'both output topics (so the bag holds every command)',
-            read_only=True))
-
-        strategy = self.get_parameter('strategy').value
-        if strategy not in STRATEGIES:
-            raise ValueError("parameter 'strategy': unknown strategy %r (known: %s)"
-                             % (strategy, ', '.join(STRATEGIES)))
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_table(self, PARAMETERS)
+        strategy = values['strategy']
         self.strategy = strategy
-        self.model = load_robot(self.get_parameter('robot_file').value or None)
-        self.config = load_controller_config(self.get_parameter('gains_file').value or None)
+        self.model = load_robot(values['robot_file'] or None)
+        self.config = load_controller_config(values['gains_file'] or None)
         self.config.strategy(strategy)
-        rate = self.get_parameter('control_rate').value
+        rate = values['control_rate']
         self.period_ns = int(round(1e9 / rate))
         if abs(self.period_ns * rate - 1e9) > 1e-3:
             raise ValueError("parameter 'control_rate': %g Hz is not a whole number of "
                              "nanoseconds per period" % rate)
-        self.wait_for_recorder = self.get_parameter('wait_for_recorder').value
+        self.wait_for_recorder = values['wait_for_recorder']
 
         self.controller = None
         self.last_step = -1
@@ -259,7 +260,7 @@ class ContourControllerNode(Node):
 def main(args=None):
     """Spin until Ctrl-C / SIGTERM (exit 0); a bad configuration (also an unknown
     parameter) exits 2. The executor is ros_common.make_executor's (EventsExecutor)."""
-    return run_node(ContourControllerNode, 'contour_controller', args=args,
+    return run_node(ContourControllerNode, NODE_NAME, args=args,
                     config_errors=(RobotConfigError, ControllerConfigError))
 
 

@@ -26,7 +26,34 @@ import sys
 
 import numpy as np
 
+from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
+                                             check_parameter_values)
+
 _STRATEGY_ALL = 'all'
+NODE_NAME = 'stability_report'
+# The tool's options (--name with '-' for '_'): its --help, their check and the catalog's
+# listing (ompr_experiments.cli.catalog) come from this table.
+PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('path', 'arc', 'Path preset (line, arc, spiral, raster, ...), type or csv:FILE'),
+    Param('strategy', _STRATEGY_ALL, 'pid, ccc, ff_ccc, ff_ccc_ilc or all (every strategy '
+          'of the gains file)'),
+    Param('gains', '', "Controller gains YAML (empty: the package's "
+          'config/controller_gains.yaml)'),
+    Param('robot', '', "Robot model YAML (empty: ompr_kinematics' config/ompr_robot.yaml)"),
+    Param('presets', '', "Path presets YAML (empty: the package's config/paths.yaml)"),
+    Param('control_rate', 1000.0, 'Control rate, as contour_controller', unit='Hz',
+          range=(10.0, 20000.0)),
+    Param('inner_steps', 5, "Plant inner steps per period, for the discrete cross-check, "
+          'as servo_plant', range=(1, 200)),
+    Param('samples', 25, 'Reference samples analysed, evenly spread, ends included',
+          range=(1, 100000)),
+    Param('delay_steps', 0, 'Control periods between measurement and command (0: '
+          'lock-step; real-time latency study)', range=(0, 1000)),
+    Param('eigenvalues', False, 'List every closed-loop eigenvalue of the worst sample'),
+    Param('json', False, 'Print the whole report as JSON'),
+])
+PARAMETER_NAMES = PARAMETERS.names
+_ARGPARSE_TYPES = {'double': float, 'integer': int, 'string': str}
 
 
 def _parser():
@@ -35,31 +62,14 @@ def _parser():
         description='Closed-loop poles, gain/phase margins and the Lyapunov equation '
                     '(eq. 54) of the OMPR servo branches (eq. 36) and of the cross-coupled '
                     'contour loop (Fig. 7) linearised along a path.')
-    p.add_argument('--path', default='arc',
-                   help='path preset (line, arc, spiral, raster, ...), type or csv:FILE '
-                        '(default: arc)')
-    p.add_argument('--strategy', default=_STRATEGY_ALL,
-                   help='pid, ccc, ff_ccc or all (default: all in the gains file)')
-    p.add_argument('--gains', default=None, help='controller gains YAML (default: the '
-                   "package's config/controller_gains.yaml)")
-    p.add_argument('--robot', default=None, help="robot model YAML (default: ompr_kinematics' "
-                   'config/ompr_robot.yaml)')
-    p.add_argument('--presets', default=None, help='path presets YAML (default: the '
-                   "package's config/paths.yaml)")
-    p.add_argument('--control-rate', type=float, default=1000.0,
-                   help='control rate in Hz (default 1000, as contour_controller)')
-    p.add_argument('--inner-steps', type=int, default=5,
-                   help="plant inner steps per period, for the discrete cross-check "
-                        '(default 5, as servo_plant)')
-    p.add_argument('--samples', type=int, default=25,
-                   help='reference samples analysed, evenly spread, ends included '
-                        '(default 25)')
-    p.add_argument('--delay-steps', type=int, default=0,
-                   help='control periods between measurement and command (0: lock-step; '
-                        'real-time latency study)')
-    p.add_argument('--eigenvalues', action='store_true',
-                   help='list every closed-loop eigenvalue of the worst sample')
-    p.add_argument('--json', action='store_true', help='print the whole report as JSON')
+    for param in PARAMETERS:
+        option = '--' + param.name.replace('_', '-')
+        if param.type == 'bool':
+            p.add_argument(option, action='store_true', help=param.description)
+        else:
+            p.add_argument(option, type=_ARGPARSE_TYPES[param.type], default=param.default,
+                           help='%s (default: %s)' % (param.full_description(),
+                                                      param.default or "''"))
     return p
 
 
@@ -182,10 +192,10 @@ def main(args=None):
         pass
     parser = _parser()
     opts = parser.parse_args(argv)
-    if opts.control_rate <= 0 or opts.inner_steps < 1 or opts.samples < 1 or \
-            opts.delay_steps < 0:
-        parser.error('--control-rate, --inner-steps and --samples must be positive, '
-                     '--delay-steps >= 0')
+    try:
+        check_parameter_values(PARAMETERS, vars(opts))
+    except ParameterValueError as error:
+        parser.error('--%s: %s' % (error.parameter.replace('_', '-'), error.reason))
 
     from ompr_kinematics.core.robot import OmprRobot
     from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
@@ -195,14 +205,14 @@ def main(args=None):
     from ompr_contour_ctrl.core.trajectories import PathParameterError, plan_trajectory
 
     try:
-        model = load_robot(opts.robot)
-        config = load_controller_config(opts.gains)
+        model = load_robot(opts.robot or None)
+        config = load_controller_config(opts.gains or None)
         if opts.strategy == _STRATEGY_ALL:
             strategies = list(config.strategies)
         else:
             config.strategy(opts.strategy)
             strategies = [opts.strategy]
-        task = plan_trajectory(opts.path, presets_file=opts.presets).samples
+        task = plan_trajectory(opts.path, presets_file=opts.presets or None).samples
         reference = OmprRobot(model).inverse_solution(task)
     except (RobotConfigError, ControllerConfigError, PathParameterError, ValueError,
             OSError) as error:

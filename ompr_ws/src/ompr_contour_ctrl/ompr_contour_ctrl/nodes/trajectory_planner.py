@@ -22,14 +22,11 @@ Defaults are the preset's. An invalid parameter logs an error naming it and the 
 exits with status 2.
 """
 
+import re
 import sys
 from dataclasses import replace
 
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                 ParameterType)
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
@@ -38,8 +35,11 @@ from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
 from nav_msgs.msg import Path as PathMsg
 from ompr_msgs.msg import TaskReference
 
+from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
+                                             declare_table, unknown_parameters)
+
 from ompr_contour_ctrl.conversions import path_from_samples, task_reference_from_samples
-from ompr_contour_ctrl.core.trajectories import (PATH_TYPES, SURFACE_PARAMS, TIMING_PARAMS,
+from ompr_contour_ctrl.core.trajectories import (SURFACE_PARAMS, TIMING_PARAMS,
                                                  PathParameterError, automatic_duration,
                                                  build_path, plan, resolve_spec)
 
@@ -50,39 +50,53 @@ EXIT_INVALID_PARAMETER = 2
 LATCHED_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
                          reliability=QoSReliabilityPolicy.RELIABLE,
                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-_ROS_OWN_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
-_TYPE_NAMES = {float: 'double', int: 'integer', str: 'string', bool: 'bool'}
+
+
+BASE_PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('path', 'line', 'Preset of the presets file, path type, or csv:FILE (waypoints x, '
+          'y[, z] in m; a relative FILE is relative to the working directory)'),
+    Param('presets_file', '', "YAML file of named presets ('' = the package's "
+          'config/paths.yaml)'),
+])
+
+
+# the SI unit a ParamSpec description names after a comma ('Radius, m', 'ramp time, s')
+_UNIT = re.compile(r', (m/s|rad/s|m|s|rad)\b')
+
+
+def spec_param(name, spec, default=None):
+    """Param of a core ParamSpec (type from its default, range from its bounds, unit from
+    its description)."""
+    default = spec.default if default is None else default
+    if isinstance(spec.default, float) and not isinstance(default, bool):
+        default = float(default)
+    bounds = None
+    if spec.minimum is not None and spec.maximum is not None and \
+            isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool):
+        bounds = (spec.minimum, spec.maximum)
+    unit = _UNIT.search(spec.description)
+    return Param(name, default, spec.description, unit=unit.group(1) if unit else '',
+                 range=bounds)
+
+
+def parameter_table(path_type, defaults=None):
+    """The planner's parameters for one path type: path, presets_file, duration, the
+    type's own (`<type>.<name>`, plain for the shared ones), timing and surface;
+    `defaults`: {name: value} of a preset (else the specs' defaults)."""
+    defaults = defaults or {}
+    params = [spec_param('duration', next(p for p in TIMING_PARAMS if p.name == 'duration'),
+                     defaults.get('duration'))]
+    params += [spec_param(spec.qualified(path_type.name), spec,
+                      defaults.get(spec.qualified(path_type.name)))
+               for spec in path_type.params]
+    params += [spec_param(spec.name, spec, defaults.get(spec.name))
+               for spec in TIMING_PARAMS + SURFACE_PARAMS if spec.name != 'duration']
+    return BASE_PARAMETERS.extended(params)
 
 
 def parameter_names(path_type):
-    """Every parameter the planner declares for a path type (node names: qualified
-    `<type>.<name>` for the type's own parameters, plain for the shared ones)."""
-    names = ['path', 'presets_file', 'duration']
-    names += [spec.qualified(path_type.name) for spec in path_type.params]
-    names += [spec.name for spec in TIMING_PARAMS if spec.name != 'duration']
-    names += [spec.name for spec in SURFACE_PARAMS]
-    return names
-
-
-def _descriptor(name, spec, description=None):
-    """ParameterDescriptor of a core ParamSpec (type from its default, range from bounds)."""
-    default = spec.default
-    kwargs = {'name': name, 'description': description or spec.description, 'read_only': True}
-    if isinstance(default, bool):
-        kwargs['type'] = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, int):
-        kwargs['type'] = ParameterType.PARAMETER_INTEGER
-        if spec.minimum is not None and spec.maximum is not None:
-            kwargs['integer_range'] = [IntegerRange(
-                from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
-    elif isinstance(default, float):
-        kwargs['type'] = ParameterType.PARAMETER_DOUBLE
-        if spec.minimum is not None and spec.maximum is not None:
-            kwargs['floating_point_range'] = [FloatingPointRange(
-                from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
-    else:
-        kwargs['type'] = ParameterType.PARAMETER_STRING
-    return ParameterDescriptor(**kwargs)
+    """Every parameter the planner declares for a path type (parameter_table's names)."""
+    return parameter_table(path_type).names
 
 
 class TrajectoryPlanner(Node):
@@ -119,71 +133,39 @@ class TrajectoryPlanner(Node):
                self.plan.path.length, TASK_REFERENCE_TOPIC, PATH_TOPIC))
 
     # -- parameters ----------------------------------------------------------------------
-    def _override(self, name):
-        parameter = (getattr(self, '_parameter_overrides', None) or {}).get(name)
-        return None if parameter is None else parameter.value
-
-    def _declare(self, name, default, descriptor):
+    def _declare(self, table):
+        """declare_table, its ParameterValueError as the planner's PathParameterError."""
         try:
-            return self.declare_parameter(name, default, descriptor).value
-        except InvalidParameterValueException as error:
-            ranges = descriptor.floating_point_range or descriptor.integer_range
-            if ranges:
-                reason = '%r is outside the allowed range [%g, %g]' % (
-                    self._override(name), ranges[0].from_value, ranges[0].to_value)
-            else:
-                reason = str(error)
-            raise PathParameterError(name, reason) from None
-        except InvalidParameterTypeException:
-            value = self._override(name)
-            hint = ' (write %r for a double)' % float(value) if isinstance(value, int) \
-                and isinstance(default, float) and not isinstance(value, bool) else ''
-            raise PathParameterError(name, 'must be a %s, got %s %r%s' % (
-                _TYPE_NAMES.get(type(default), type(default).__name__),
-                _TYPE_NAMES.get(type(value), type(value).__name__), value, hint)) from None
-        except ParameterException as error:
-            raise PathParameterError(name, str(error)) from None
+            return declare_table(self, table)
+        except ParameterValueError as error:
+            raise PathParameterError(error.parameter or 'path', error.reason) from None
 
     def _plan_from_parameters(self):
-        string_type = ParameterType.PARAMETER_STRING
-        known = ', '.join(sorted(set(PATH_TYPES) - {'csv'}))
-        path_name = self._declare('path', 'line', ParameterDescriptor(
-            name='path', type=string_type, read_only=True,
-            description='Preset of the presets file, path type, or csv:FILE (waypoints x, y[, z] '
-                        'in m)',
-            additional_constraints='a preset name, one of %s, or csv:FILE' % known))
-        presets_file = self._declare('presets_file', '', ParameterDescriptor(
-            name='presets_file', type=string_type, read_only=True,
-            description="YAML file of named presets ('' = the package's config/paths.yaml)"))
-        presets_file = presets_file or None
+        base = self._declare(BASE_PARAMETERS)
+        path_name, presets_file = base['path'], base['presets_file'] or None
         defaults = resolve_spec(path_name, presets_file=presets_file)
-        default_values = defaults.node_parameters()
         path_type = defaults.path_type
-        overrides = {}
-        specs = [(spec.qualified(path_type.name), spec) for spec in path_type.params]
-        specs += [(spec.name, spec) for spec in TIMING_PARAMS if spec.name != 'duration']
-        surface_specs = [(spec.name, spec) for spec in SURFACE_PARAMS]
-        for name, spec in specs + surface_specs:
-            default = default_values.get(name, spec.default)
-            if isinstance(spec.default, float):
-                default = float(default)
-            overrides[name] = self._declare(name, default, _descriptor(name, spec))
+        default_values = defaults.node_parameters()
+        table = parameter_table(path_type, default_values)
+        # everything but duration, whose default depends on the path
+        rest = ParameterTable(NODE_NAME, [p for p in table if p.name not in BASE_PARAMETERS
+                                          and p.name != 'duration'])
+        overrides = self._declare(rest)
         if overrides['surface.type'] != 'paraboloid':
             overrides.pop('surface.radius')
         spec = resolve_spec(path_name, overrides, presets_file=presets_file)
         path = build_path(spec)
-        duration_spec = next(p for p in TIMING_PARAMS if p.name == 'duration')
         default_duration = spec.duration
         if default_duration is None:
             default_duration = automatic_duration(path.length, spec.speed, spec.sample_period)
-        duration = self._declare('duration', float(default_duration),
-                                 _descriptor('duration', duration_spec))
-        self._reject_unknown(parameter_names(path_type), path_type.name)
+        duration = self._declare(ParameterTable(NODE_NAME, [replace(
+            table['duration'], default=float(default_duration))]))['duration']
+        self._reject_unknown(table.names, path_type.name)
         return plan(replace(spec, duration=float(duration)), path)
 
     def _reject_unknown(self, declared, type_name):
         overrides = getattr(self, '_parameter_overrides', {}) or {}
-        unused = sorted(set(overrides) - set(declared) - _ROS_OWN_PARAMETERS)
+        unused = unknown_parameters(overrides, declared)
         if unused:
             raise PathParameterError(unused[0], 'not a parameter of path type %s (its '
                                      'parameters: %s)' % (type_name, ', '.join(sorted(

@@ -24,6 +24,8 @@ from ompr_contour_ctrl.core.controller_config import (STRATEGIES, ControllerConf
 from ompr_contour_ctrl.core.trajectories import PathParameterError, resolve_spec
 from ompr_contour_ctrl.nodes.trajectory_planner import parameter_names
 from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file, load_robot
+from ompr_kinematics.parameter_table import ParameterValueError
+from ompr_experiments.node_parameters import check_parameter_file
 
 GRAPH_NODES = ('trajectory_planner', 'serial_inverse_solver', 'servo_plant',
                'contour_controller', 'recorder')
@@ -80,34 +82,6 @@ def _merged(params, node):
     return merged
 
 
-def _node_parameter_names():
-    """{node: the parameter names it declares} of the graph's nodes other than the planner
-    (whose names depend on the path type and are checked above)."""
-    from ompr_contour_ctrl.nodes import contour_controller
-    from ompr_experiments.nodes import recorder
-    from ompr_kinematics.nodes import serial_inverse_solver
-    from ompr_sim_plant.nodes import servo_plant
-    return {'serial_inverse_solver': serial_inverse_solver.PARAMETER_NAMES,
-            'servo_plant': servo_plant.PARAMETER_NAMES,
-            'contour_controller': contour_controller.PARAMETER_NAMES,
-            'recorder': recorder.PARAMETER_NAMES}
-
-
-def _check_node_parameters(user, source):
-    """An unknown key in a node's section (or in /**) of the user's file: RunConfigError
-    naming file, node, key and the node's parameters (the nodes would refuse it too, but
-    only once started)."""
-    from ompr_kinematics.ros_common import unknown_parameters
-    for node, names in _node_parameter_names().items():
-        for section in ('**', node):
-            unknown = unknown_parameters(user.get(section, {}), names)
-            if unknown:
-                raise RunConfigError('%s: %s.ros__parameters.%s: unknown parameter of node %s '
-                                     '(a typo? its parameters: %s)' % (
-                                         source, '/**' if section == '**' else node,
-                                         unknown[0], node, ', '.join(sorted(names))))
-
-
 def prepare(options):
     """Validate everything; return (run parameter dict, robot file, gains file)."""
     if options.strategy not in STRATEGIES:
@@ -156,7 +130,10 @@ def prepare(options):
         resolve_spec(path, overrides, presets_file=presets_file)
     except PathParameterError as error:
         raise RunConfigError('%s: trajectory_planner: invalid %s' % (where, error))
-    _check_node_parameters(user, options.params)
+    try:            # every node's section: known keys, types and ranges (the node tables)
+        check_parameter_file(user, options.params, path_type)
+    except ParameterValueError as error:
+        raise RunConfigError(str(error))
     robot_file = str(_merged(user, 'servo_plant').get('robot_file') or default_robot_file())
     gains_file = str(_merged(user, 'contour_controller').get('gains_file') or default_gains_file())
     for node in ('serial_inverse_solver', 'servo_plant', 'contour_controller'):

@@ -22,17 +22,22 @@ survive the other (the fault tests of tests/e2e/test_faults.py kill the controll
 import sys
 
 from ompr_contour_ctrl.core.controller_config import ControllerConfigError
+from ompr_contour_ctrl.nodes import contour_controller
 from ompr_contour_ctrl.nodes.contour_controller import ContourControllerNode
 from ompr_kinematics.core.robot_model import RobotConfigError
 from ompr_kinematics.ros_common import run_node
+from ompr_sim_plant.nodes import servo_plant
 from ompr_sim_plant.nodes.servo_plant import NODE_NAME, ServoPlantNode
+
+# The composed nodes' own tables: their names and parameter file sections are unchanged.
+PARAMETER_TABLES = (servo_plant.PARAMETERS, contour_controller.PARAMETERS)
 
 
 def main(args=None):
     """Spin both nodes until the plant's run ends; the plant's exit status."""
     return run_node(ServoPlantNode, NODE_NAME, args=args,
                     config_errors=(RobotConfigError, ControllerConfigError),
-                    companions=[(ContourControllerNode, 'contour_controller')])
+                    companions=[(ContourControllerNode, contour_controller.NODE_NAME)])
 
 
 if __name__ == '__main__':

@@ -38,7 +38,6 @@ import threading
 import time
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallbacks
@@ -52,6 +51,8 @@ from ompr_experiments.core import schema as schema_mod
 from ompr_experiments.core.bag_writer import BagWriter, BagWriterError, DEFAULT_CHUNK_SIZE
 from ompr_experiments.core.recorded_topics import (DEFAULT_TOPIC_NAMES, GRAPH_TOPICS_BY_NAME,
                                                    RUN_DESCRIPTION_TOPIC, adapt_request)
+from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
+                                             declare_table)
 from ompr_kinematics.ros_common import UnknownParameterError, check_parameters, make_executor
 
 NODE_NAME = 'recorder'
@@ -67,11 +68,49 @@ _CAPTURE_WAIT_NS = 200_000_000
 _QUIET = 0.05               # s without a message that ends the drain
 _LOST_POLL = 0.5            # s between polls of the middleware's message-lost status
 _LOST_WARN_PERIOD = 5.0     # s between two warnings about lost messages
-# Every parameter the node declares (checked by prepare_run and check_parameters).
-PARAMETER_NAMES = ('output', 'topics', 'run_id', 'strategy', 'path', 'mode', 'seed',
-                   'control_rate', 'robot_file', 'gains_file', 'parameters_yaml',
-                   'parameters_file', 'chunk_size', 'snapshot_period', 'drain_timeout',
-                   'capture', 'capture_period', 'nice', 'max_queue')
+# The node's parameters (declared at once; prepare_run checks parameter files against
+# the table before any node starts; ompr_experiments.cli.catalog lists it).
+PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('output', '', 'Bag directory to create (refused if it exists and is not empty); '
+          'empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory'),
+    Param('topics', list(DEFAULT_TOPIC_NAMES), 'Topics to record; default: every topic of '
+          'docs/architecture.md. A topic outside that table is subscribed when a publisher '
+          'appears (its type and QoS are then taken from the graph).'),
+    Param('run_id', '', 'Unique name of the run; empty: the bag directory name'),
+    Param('strategy', '', 'Control strategy of the run (pid, ccc, ff_ccc, ...)'),
+    Param('path', '', 'Path preset of the run (line, arc, ..., csv:<file>)'),
+    Param('mode', '', 'Time mode of the run: lockstep or realtime'),
+    Param('seed', 0, 'Seed of every random generator of the run', range=(0, 2 ** 32 - 1)),
+    Param('control_rate', 0.0, 'Plant/controller exchange rate', unit='Hz', range=(0.0, 1e7)),
+    Param('robot_file', '', 'Robot description YAML used by the run (its text is stored in '
+          'the run description)'),
+    Param('gains_file', '', 'Controller gains YAML of the run (its text is stored in the run '
+          'description)'),
+    Param('parameters_yaml', '', 'Every parameter of every node of the run as YAML text'),
+    Param('parameters_file', '', 'File with the parameters of the run (used when '
+          'parameters_yaml is empty)'),
+    Param('chunk_size', DEFAULT_CHUNK_SIZE, 'Bytes of messages per MCAP chunk',
+          unit='bytes', range=(1024, 1 << 30)),
+    Param('snapshot_period', 1.0, 'Time between chunk flushes with a metadata.yaml snapshot '
+          '(what a SIGKILL can lose at most); 0 disables them', unit='s',
+          range=(0.0, 3600.0)),
+    Param('drain_timeout', 0.5, 'Time at most to keep taking pending messages when stopping',
+          unit='s', range=(0.0, 60.0)),
+    Param('capture', 'thread', "'thread': a capture thread with its own wait set takes the "
+          "messages; 'executor': subscription callbacks of the executor spinning this node "
+          'do', choices=('thread', 'executor')),
+    Param('capture_period', 0.005, "Time the capture thread lets messages collect in the "
+          "subscriptions' histories between two takes (fewer wake-ups of the recorder, the "
+          'graph never waits for it; the histories hold 1000 messages per topic); 0: take '
+          'each message as it comes', unit='s', range=(0.0, 0.1)),
+    Param('nice', 0, 'Scheduling niceness for every thread of the recorder process (Linux, '
+          'applied by main()); e.g. 10: on a busy CPU the plant and the controller run '
+          'first, but a recorder starved for longer than its 1000-deep reader histories '
+          'last loses the oldest messages; 0 leaves it as started', range=(0, 19)),
+    Param('max_queue', 200000, 'Messages buffered between capture and writer before new '
+          'ones are dropped (and counted)', range=(100, 10 ** 8)),
+])
+PARAMETER_NAMES = PARAMETERS.names
 
 
 class RecorderError(RuntimeError):
@@ -208,7 +247,7 @@ class Recorder(Node):
         try:
             self._configure()
         except (RecorderError, BagWriterError, schema_mod.SchemaError, ParameterException,
-                NameValidationException, UnknownParameterError) as error:
+                NameValidationException, UnknownParameterError, ParameterValueError) as error:
             self.get_logger().error(str(error))
             self._teardown_streams()
             if self._bag is not None:
@@ -217,67 +256,17 @@ class Recorder(Node):
             raise RecorderError(str(error)) from None
 
     # ----------------------------------------------------------------- setup
-    def _declare(self, name, default, description, **constraints):
-        descriptor = ParameterDescriptor(description=description, read_only=True, **constraints)
-        return self.declare_parameter(name, default, descriptor).value
-
     def _configure(self):
-        p = self._declare
-        output = p('output', '', 'bag directory to create (refused if it exists and is not '
-                   'empty); empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory')
-        topics = p('topics', list(DEFAULT_TOPIC_NAMES),
-                   'topics to record; default: every topic of docs/architecture.md. A topic '
-                   'outside that table is subscribed when a publisher appears (its type and '
-                   'QoS are then taken from the graph).')
-        run_id = p('run_id', '', 'unique name of the run; empty: the bag directory name')
-        strategy = p('strategy', '', 'control strategy of the run (pid, ccc, ff_ccc, ...)')
-        path = p('path', '', 'path preset of the run (line, arc, ..., csv:<file>)')
-        mode = p('mode', '', 'time mode of the run: lockstep or realtime')
-        seed = p('seed', 0, 'seed of every random generator of the run',
-                 integer_range=[IntegerRange(from_value=0, to_value=2 ** 32 - 1, step=1)])
-        control_rate = p('control_rate', 0.0, 'Hz, plant/controller exchange rate',
-                         floating_point_range=[FloatingPointRange(from_value=0.0,
-                                                                  to_value=1e7, step=0.0)])
-        robot_file = p('robot_file', '', 'robot description YAML used by the run (its text '
-                       'is stored in the run description)')
-        gains_file = p('gains_file', '', 'controller gains YAML of the run (its text is '
-                       'stored in the run description)')
-        parameters_yaml = p('parameters_yaml', '', 'every parameter of every node of the run '
-                            'as YAML text')
-        parameters_file = p('parameters_file', '', 'file with the parameters of the run '
-                            '(used when parameters_yaml is empty)')
-        chunk_size = p('chunk_size', DEFAULT_CHUNK_SIZE, 'bytes of messages per MCAP chunk',
-                       integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)])
-        self.snapshot_period = p(
-            'snapshot_period', 1.0, 's between chunk flushes with a metadata.yaml snapshot '
-            '(what a SIGKILL can lose at most); 0 disables them',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0,
-                                                     step=0.0)])
-        self.drain_timeout = p(
-            'drain_timeout', 0.5, 's at most to keep taking pending messages when stopping',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0, step=0.0)])
-        self.capture = p('capture', 'thread', "'thread': a capture thread with its own wait "
-                         "set takes the messages; 'executor': subscription callbacks of the "
-                         'executor spinning this node do')
-        self.capture_period = p(
-            'capture_period', 0.005, 's the capture thread lets messages collect in the '
-            "subscriptions' histories between two takes (fewer wake-ups of the recorder, "
-            'the graph never waits for it; the histories hold 1000 messages per topic); 0: '
-            'take each message as it comes',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.1, step=0.0)])
-        self.nice = p('nice', 0, 'scheduling niceness for every thread of the recorder process '
-                      '(Linux, applied by main()); e.g. 10: on a busy CPU the plant and the '
-                      'controller run first, but a recorder starved for longer than its '
-                      '1000-deep reader histories last loses the oldest messages; 0 leaves '
-                      'it as started',
-                      integer_range=[IntegerRange(from_value=0, to_value=19, step=1)])
-        self.max_queue = p('max_queue', 200000, 'messages buffered between capture and writer '
-                           'before new ones are dropped (and counted)',
-                           integer_range=[IntegerRange(from_value=100, to_value=10 ** 8,
-                                                       step=1)])
-        if self.capture not in ('thread', 'executor'):
-            raise RecorderError("parameter capture must be 'thread' or 'executor', not %r"
-                                % self.capture)
+        values = declare_table(self, PARAMETERS)
+        output, topics, run_id = values['output'], values['topics'], values['run_id']
+        strategy, path, mode, seed = (values[k] for k in ('strategy', 'path', 'mode', 'seed'))
+        control_rate, robot_file, gains_file = (values[k] for k in (
+            'control_rate', 'robot_file', 'gains_file'))
+        parameters_yaml, parameters_file = values['parameters_yaml'], values['parameters_file']
+        chunk_size = values['chunk_size']
+        for name in ('snapshot_period', 'drain_timeout', 'capture', 'capture_period', 'nice',
+                     'max_queue'):
+            setattr(self, name, values[name])
         if isinstance(topics, str) or not all(isinstance(t, str) and t for t in topics):
             raise RecorderError('parameter topics must be a non-empty list of topic names')
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)

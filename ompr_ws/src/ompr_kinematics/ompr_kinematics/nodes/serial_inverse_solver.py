@@ -18,10 +18,7 @@ with status 3 after a rejection, once the fault is delivered; what a run script 
 import sys
 import time
 
-import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -30,7 +27,8 @@ from ompr_msgs.msg import Fault, JointReference, TaskReference
 from ..conversions import joint_samples_to_msg, msg_to_task_samples
 from ..core.robot import OmprRobot, ReachabilityError
 from ..core.robot_model import RobotConfigError, load_robot
-from ..ros_common import check_parameters
+from ..parameter_table import Param, ParameterTable, declare_table
+from ..ros_common import check_parameters, run_node
 
 TASK_TOPIC = '/ompr/task_reference'
 JOINT_TOPIC = '/ompr/joint_reference'
@@ -43,41 +41,41 @@ FAULT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+NODE_NAME = 'serial_inverse_solver'
 METHODS = ('closed_form', 'search')
-# Every parameter the node declares (checked by prepare_run and check_parameters).
-PARAMETER_NAMES = ('robot_file', 'method', 'exit_on_reject')
+# The node's parameters (declared at once; prepare_run checks parameter files against
+# the table before any node starts; ompr_experiments.cli.catalog lists it).
+PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('robot_file', '', "Robot description YAML; '' = the package's "
+          'config/ompr_robot.yaml'),
+    Param('method', 'closed_form', "How O3 is found: 'closed_form' (closest point) or "
+          "'search' (the paper's numerical search, eqs. 7-8, step serial.search_step)",
+          choices=METHODS),
+    Param('exit_on_reject', False, 'Exit with status 3 after rejecting a reference (once '
+          'the fault is delivered), instead of waiting for the next one'),
+])
+PARAMETER_NAMES = PARAMETERS.names
 EXIT_REJECTED = 3
 FAULT_DELIVERY_TIMEOUT = 5.0   # s, for a fault reader to match before exiting
 
 
-class ReferenceRejected(Exception):
-    """Raised out of the executor after a rejection when exit_on_reject is set."""
-
-
 class SerialInverseSolver(Node):
+    """Solves every task reference it receives (see the module docstring). With
+    exit_on_reject, `done` turns true after a rejection (exit_code 3) and
+    `deliver_pending()` delivers the fault before the process exits."""
+
     def __init__(self, **kwargs):
-        kwargs.setdefault('node_name', 'serial_inverse_solver')
+        kwargs.setdefault('node_name', NODE_NAME)
         super().__init__(**kwargs)
-        self.declare_parameter('robot_file', '', ParameterDescriptor(
-            description="robot description YAML; '' = the package's config/ompr_robot.yaml",
-            read_only=True))
-        self.declare_parameter('method', 'closed_form', ParameterDescriptor(
-            description="how O3 is found: 'closed_form' (closest point) or 'search' "
-                        "(the paper's numerical search, eqs. 7-8, step serial.search_step)",
-            read_only=True))
-        self.declare_parameter('exit_on_reject', False, ParameterDescriptor(
-            description='exit with status 3 after rejecting a reference (once the fault '
-                        'is delivered), instead of waiting for the next one', read_only=True))
+        values = declare_table(self, PARAMETERS)
         check_parameters(self)
-        self.exit_on_reject = self.get_parameter('exit_on_reject').value
-        robot_file = self.get_parameter('robot_file').value or None
-        self.method = self.get_parameter('method').value
-        if self.method not in METHODS:
-            raise ValueError("parameter method must be one of %s, got %r"
-                             % (', '.join(METHODS), self.method))
-        self.robot = OmprRobot(load_robot(robot_file))
+        self.exit_on_reject = values['exit_on_reject']
+        self.method = values['method']
+        self.robot = OmprRobot(load_robot(values['robot_file'] or None))
         self.solved_count = 0
         self.rejected_count = 0
+        self.done = False
+        self.exit_code = None
         self._joint_pub = self.create_publisher(JointReference, JOINT_TOPIC, LATCHED)
         self._fault_pub = self.create_publisher(Fault, FAULT_TOPIC, FAULT_QOS)
         self._task_sub = self.create_subscription(TaskReference, TASK_TOPIC, self._on_task,
@@ -126,36 +124,27 @@ class SerialInverseSolver(Node):
         fault.step_index = 0
         self._fault_pub.publish(fault)
         if self.exit_on_reject:
-            # The fault is transient local, but it dies with this process: wait (bounded)
-            # until a reader has matched (the recorder subscribes once it discovers this
-            # publisher) and has acknowledged it, then exit.
-            deadline = time.monotonic() + FAULT_DELIVERY_TIMEOUT
-            while self._fault_pub.get_subscription_count() < 1 and \
-                    time.monotonic() < deadline:
-                time.sleep(0.02)
+            self.exit_code = EXIT_REJECTED
+            self.done = True
+
+    def deliver_pending(self, timeout=FAULT_DELIVERY_TIMEOUT):
+        """Before exiting after a rejection: the fault is transient local, but it dies
+        with this process. Wait (bounded, ending early when a signal shuts the context
+        down) until a reader has matched (the recorder subscribes once it discovers this
+        publisher) and has acknowledged it."""
+        deadline = time.monotonic() + timeout
+        while self._fault_pub.get_subscription_count() < 1 and self.context.ok() and \
+                time.monotonic() < deadline:
+            time.sleep(0.02)
+        if self.context.ok():
             self._fault_pub.wait_for_all_acked(Duration(seconds=2.0))
-            raise ReferenceRejected(text)
 
 
 def main(args=None):
-    status = 0
-    try:
-        rclpy.init(args=args)
-        node = SerialInverseSolver()
-        try:
-            rclpy.spin(node)
-        finally:
-            node.destroy_node()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ReferenceRejected:
-        status = EXIT_REJECTED
-    except (RobotConfigError, ValueError) as error:
-        print('serial_inverse_solver: %s' % error, file=sys.stderr)
-        status = 1
-    finally:
-        rclpy.try_shutdown()
-    return status
+    """Solve references until Ctrl-C / SIGTERM (exit 0); exit 3 after a rejection with
+    exit_on_reject; a bad configuration (also an unknown parameter) exits 2."""
+    return run_node(SerialInverseSolver, NODE_NAME, args=args,
+                    config_errors=(RobotConfigError,))
 
 
 if __name__ == '__main__':

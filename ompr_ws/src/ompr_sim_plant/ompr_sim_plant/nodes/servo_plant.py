@@ -32,8 +32,6 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -43,6 +41,7 @@ from sensor_msgs.msg import JointState
 
 from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, LATCHED,
                                         STREAM, check_parameters, run_node)
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
@@ -62,34 +61,75 @@ FAULT_TOPIC = '/ompr/fault'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 
 _WAITING, _RUNNING, _DONE = 'waiting', 'running', 'done'
-_ARRAY_OPTIONS = {
-    'encoder_resolution': (0.0, 'm (legs) / rad (heads) per encoder count; 0: no quantisation'),
-    'position_noise_std': (0.0, 'measured position noise, m / rad (white Gaussian)'),
-    'velocity_noise_std': (0.0, 'measured velocity noise, m/s / rad/s'),
-    'disturbance_force': (0.0, 'constant load disturbance, N (legs) / N*m (heads)'),
-    'disturbance_std': (0.0, 'random load disturbance per period, N / N*m'),
-    'disturbance_amplitude': (0.0, 'sinusoidal load disturbance amplitude, N / N*m'),
-    'disturbance_frequency': (0.0, 'sinusoidal load disturbance frequency, Hz'),
-    'friction_scale': (1.0, 'plant / nominal Coulomb and viscous friction per axis'),
-    'friction_velocity': (1e-3, 'Coulomb friction regularisation F_c tanh(v / v_s), m/s / rad/s'),
-}
-
-# Every parameter the node declares (prepare_run checks parameter files against it before
-# any node starts; tests/node/test_unknown_parameters.py keeps it in sync).
-PARAMETER_NAMES = ('robot_file', 'mode', 'control_rate', 'inner_steps', 'dynamics_interval',
-                   'command_timeout', 'startup_timeout', 'republish_period',
-                   'expected_subscribers', 'settle_time', 'stale_command_limit', 'brake_time',
-                   'deadline_miss_limit', 'diagnostics_period', 'seed', 'mass_scale',
-                   'mismatch_std') + \
-    tuple(_ARRAY_OPTIONS)
+_AXES = ', '.join(AXIS_NAMES)
 
 
-def _float_range(lo, hi):
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
+def _per_axis(name, default, description, unit, lo, hi):
+    """A 5-value parameter, one value per axis in AXIS_NAMES order."""
+    return Param(name, [float(default)] * len(AXIS_NAMES),
+                 '%s (5 values: %s)' % (description, _AXES), unit=unit, length=len(AXIS_NAMES),
+                 range=(lo, hi))
 
 
-def _int_range(lo, hi):
-    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+# The node's parameters (declared at once; prepare_run checks parameter files against
+# the table before any node starts; ompr_experiments.cli.catalog lists it).
+PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('robot_file', '', 'Robot description YAML (empty: the ompr_kinematics default)'),
+    Param('mode', 'lockstep', "'lockstep' (wait for the command of every step: "
+          "deterministic) or 'realtime' (wall-clock period, latest command)",
+          choices=('lockstep', 'realtime')),
+    Param('control_rate', 1000.0, 'Command/state exchange rate (a whole number of ns per '
+          'period)', unit='Hz', range=(1.0, 20000.0)),
+    Param('inner_steps', 5, 'Inner integration steps per control period', range=(1, 200)),
+    Param('dynamics_interval', 1, 'Evaluate the leg-space dynamics every this many periods',
+          range=(1, 100)),
+    Param('command_timeout', 5.0, 'Lock-step: wall time to wait for the command of a step '
+          'before the plant brakes, raises a fault and exits 1', unit='s',
+          range=(0.001, 3600.0)),
+    Param('startup_timeout', 60.0, 'Wall time to wait for the joint reference and the '
+          'subscribers, and for the answer to state 0 (0: forever)', unit='s',
+          range=(0.0, 86400.0)),
+    Param('republish_period', 0.1, 'Republish a state that waits for its command this '
+          'often (wall)', unit='s', range=(0.001, 60.0)),
+    Param('expected_subscribers', 1, 'Subscribers of /joint_states to wait for before '
+          'state 0', range=(0, 100)),
+    Param('settle_time', 0.5, 'Sim time simulated after the last reference sample',
+          unit='s', range=(0.0, 3600.0)),
+    Param('stale_command_limit', 0.02, 'Real time: a latest command older than this (sim '
+          'time) makes the plant hold, which stops the run (Fault realtime_hold, exit 1)',
+          unit='s', range=(0.0, 60.0)),
+    Param('deadline_miss_limit', 0.05, "Real time: the largest share of the run's control "
+          'periods whose command may come late (older than the step) or not at all; one '
+          'more stops the run (Fault deadline_misses, exit 1)', range=(0.0, 1.0)),
+    Param('brake_time', 2.0, 'On a fault: sim time at most to brake to rest', unit='s',
+          range=(0.0, 60.0)),
+    Param('diagnostics_period', 1.0, 'Publish /diagnostics this often (wall)', unit='s',
+          range=(0.01, 3600.0)),
+    Param('seed', 0, 'Seed of every random draw of the plant', range=(0, 2 ** 31 - 1)),
+    Param('mass_scale', 1.0, 'Plant / nominal masses and inertias (mismatch)',
+          range=(0.1, 10.0)),
+    Param('mismatch_std', 0.0, 'Random (seeded) relative spread of mass and friction',
+          range=(0.0, 0.49)),
+    _per_axis('encoder_resolution', 0.0, 'Encoder count; 0: no quantisation',
+              'm (legs) / rad (heads)', 0.0, 1.0),
+    _per_axis('position_noise_std', 0.0, 'Measured position noise (white Gaussian)',
+              'm / rad', 0.0, 1.0),
+    _per_axis('velocity_noise_std', 0.0, 'Measured velocity noise', 'm/s / rad/s', 0.0, 10.0),
+    _per_axis('disturbance_force', 0.0, 'Constant load disturbance', 'N (legs) / N*m (heads)',
+              -1e6, 1e6),
+    _per_axis('disturbance_std', 0.0, 'Random load disturbance per period', 'N / N*m',
+              0.0, 1e6),
+    _per_axis('disturbance_amplitude', 0.0, 'Sinusoidal load disturbance amplitude',
+              'N / N*m', 0.0, 1e6),
+    _per_axis('disturbance_frequency', 0.0, 'Sinusoidal load disturbance frequency', 'Hz',
+              0.0, 1e4),
+    _per_axis('friction_scale', 1.0, 'Plant / nominal Coulomb and viscous friction', '',
+              0.0, 10.0),
+    _per_axis('friction_velocity', 1e-3, 'Coulomb friction regularisation F_c tanh(v / v_s)',
+              'm/s / rad/s', 1e-9, 1.0),
+])
+PARAMETER_NAMES = PARAMETERS.names
+_ARRAY_OPTIONS = tuple(p.name for p in PARAMETERS if p.length)
 
 
 class ServoPlantNode(Node):
@@ -97,33 +137,29 @@ class ServoPlantNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._declare_parameters()
-        p = self.get_parameter
-        self.mode = p('mode').value
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError("parameter 'mode' must be 'lockstep' or 'realtime', got %r"
-                             % self.mode)
+        values = declare_table(self, PARAMETERS)
+        self.mode = values['mode']
         self.lockstep = self.mode == 'lockstep'
-        rate = p('control_rate').value
+        rate = values['control_rate']
         self.period_ns = int(round(1e9 / rate))
         if abs(self.period_ns * rate - 1e9) > 1e-3:
             raise ValueError("parameter 'control_rate': %g Hz is not a whole number of "
                              "nanoseconds per period" % rate)
         self.T = self.period_ns * 1e-9
-        self.command_timeout = p('command_timeout').value
-        self.startup_timeout = p('startup_timeout').value
-        self.republish_period = p('republish_period').value
-        self.expected_subscribers = p('expected_subscribers').value
-        self.settle_time = p('settle_time').value
-        self.stale_command_limit = p('stale_command_limit').value
-        self.deadline_miss_limit = p('deadline_miss_limit').value
-        self.brake_time = p('brake_time').value
+        self.command_timeout = values['command_timeout']
+        self.startup_timeout = values['startup_timeout']
+        self.republish_period = values['republish_period']
+        self.expected_subscribers = values['expected_subscribers']
+        self.settle_time = values['settle_time']
+        self.stale_command_limit = values['stale_command_limit']
+        self.deadline_miss_limit = values['deadline_miss_limit']
+        self.brake_time = values['brake_time']
         options = PlantOptions(
-            control_period=self.T, inner_steps=p('inner_steps').value, seed=p('seed').value,
-            dynamics_interval=p('dynamics_interval').value,
-            mass_scale=p('mass_scale').value, mismatch_std=p('mismatch_std').value,
-            **{name: list(p(name).value) for name in _ARRAY_OPTIONS})
-        robot_file = p('robot_file').value or None
+            control_period=self.T, inner_steps=values['inner_steps'], seed=values['seed'],
+            dynamics_interval=values['dynamics_interval'],
+            mass_scale=values['mass_scale'], mismatch_std=values['mismatch_std'],
+            **{name: list(values[name]) for name in _ARRAY_OPTIONS})
+        robot_file = values['robot_file'] or None
         self.robot = load_robot(robot_file)
         self.plant = ServoPlant(self.robot, options)
 
@@ -178,7 +214,7 @@ class ServoPlantNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         tick = min(0.01, self.republish_period / 2.0, max(self.command_timeout / 10.0, 1e-3))
         self.create_timer(tick, self.on_tick, clock=steady)
-        self.create_timer(p('diagnostics_period').value, self.publish_diagnostics, clock=steady)
+        self.create_timer(values['diagnostics_period'], self.publish_diagnostics, clock=steady)
         self.step_timer = None
         if self.mode == 'realtime':
             self.step_timer = self.create_timer(self.T, self.on_realtime_step, clock=steady,
@@ -189,70 +225,6 @@ class ServoPlantNode(Node):
             'the joint reference and %d subscriber(s) of %s'
             % (self.mode, rate, self.plant.inner_steps, self.plant.h * 1e6, options.seed,
                self.robot.source, self.expected_subscribers, JOINT_STATE_TOPIC))
-
-    # ---------------------------------------------------------------------- parameters
-    def _declare_parameters(self):
-        d = self.declare_parameter
-        d('robot_file', '', ParameterDescriptor(
-            description='Robot description YAML (empty: the ompr_kinematics default)',
-            read_only=True))
-        d('mode', 'lockstep', ParameterDescriptor(
-            description="'lockstep' (wait for the command of every step: deterministic) or "
-                        "'realtime' (wall-clock period, latest command)", read_only=True))
-        d('control_rate', 1000.0, ParameterDescriptor(
-            description='Command/state exchange rate, Hz (a whole number of ns per period)',
-            read_only=True, floating_point_range=_float_range(1.0, 20000.0)))
-        d('inner_steps', 5, ParameterDescriptor(
-            description='Inner integration steps per control period', read_only=True,
-            integer_range=_int_range(1, 200)))
-        d('dynamics_interval', 1, ParameterDescriptor(
-            description='Evaluate the leg-space dynamics every this many periods',
-            read_only=True, integer_range=_int_range(1, 100)))
-        d('command_timeout', 5.0, ParameterDescriptor(
-            description='Lock-step: seconds (wall) to wait for the command of a step before '
-                        'the plant brakes, raises a fault and exits 1', read_only=True,
-            floating_point_range=_float_range(0.001, 3600.0)))
-        d('startup_timeout', 60.0, ParameterDescriptor(
-            description='Seconds (wall) to wait for the joint reference and the subscribers '
-                        '(0: forever)', read_only=True,
-            floating_point_range=_float_range(0.0, 86400.0)))
-        d('republish_period', 0.1, ParameterDescriptor(
-            description='Lock-step: republish the waiting state this often, s (wall)',
-            read_only=True, floating_point_range=_float_range(0.001, 60.0)))
-        d('expected_subscribers', 1, ParameterDescriptor(
-            description='Subscribers of /joint_states to wait for before state 0',
-            read_only=True, integer_range=_int_range(0, 100)))
-        d('settle_time', 0.5, ParameterDescriptor(
-            description='Sim seconds simulated after the last reference sample',
-            read_only=True, floating_point_range=_float_range(0.0, 3600.0)))
-        d('stale_command_limit', 0.02, ParameterDescriptor(
-            description='Real time: a latest command older than this (s of sim time) makes '
-                        'the plant hold', read_only=True,
-            floating_point_range=_float_range(0.0, 60.0)))
-        d('deadline_miss_limit', 0.05, ParameterDescriptor(
-            description='Real time: the largest share of the run\'s control periods whose '
-                        'command may come late (older than the step) or not at all; one more '
-                        'stops the run (Fault deadline_misses, exit 1)', read_only=True,
-            floating_point_range=_float_range(0.0, 1.0)))
-        d('brake_time', 2.0, ParameterDescriptor(
-            description='On a fault: sim seconds at most to brake to rest', read_only=True,
-            floating_point_range=_float_range(0.0, 60.0)))
-        d('diagnostics_period', 1.0, ParameterDescriptor(
-            description='Publish /diagnostics this often, s (wall)', read_only=True,
-            floating_point_range=_float_range(0.01, 3600.0)))
-        d('seed', 0, ParameterDescriptor(
-            description='Seed of every random draw of the plant', read_only=True,
-            integer_range=_int_range(0, 2 ** 31 - 1)))
-        d('mass_scale', 1.0, ParameterDescriptor(
-            description='Plant / nominal masses and inertias (mismatch)', read_only=True,
-            floating_point_range=_float_range(0.1, 10.0)))
-        d('mismatch_std', 0.0, ParameterDescriptor(
-            description='Random (seeded) relative spread of mass and friction', read_only=True,
-            floating_point_range=_float_range(0.0, 0.49)))
-        for name, (default, text) in _ARRAY_OPTIONS.items():
-            d(name, [float(default)] * len(AXIS_NAMES), ParameterDescriptor(
-                description=text + ' (5 values, %s)' % ', '.join(AXIS_NAMES),
-                type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
 
     # ---------------------------------------------------------------------- reference
     def on_reference(self, msg):
