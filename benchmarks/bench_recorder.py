@@ -6,7 +6,7 @@ process the three per-step topics of the lock-step graph (/joint_states,
 /ompr/servo_command, /ompr/contour_error: realistic messages) at `--rate` Hz each for
 `--duration` seconds, paced on the wall clock. The recorder's RSS (psutil) is sampled
 every second; after the run the publisher waits until the recorder acknowledged every
-sample, stops the recorder with SIGTERM and reads the bag's metadata.yaml.
+sample, stops the recorder with SIGINT and reads the bag's metadata.yaml.
 
 Prints one JSON object per capture mode: messages published / recorded / lost, the
 sustained recording rate, the recorder's RSS at the start (after `--warmup` s) and at the
@@ -147,7 +147,7 @@ def run(capture, duration, rate, chunk_size, warmup, burst=False, keep=None):
         acked = all(p.wait_for_all_acked(Duration(seconds=60)) for p in publishers)
         samples.append((time.monotonic() - start, process.memory_info().rss))
         cpu_end = process.cpu_times()
-        recorder.send_signal(signal.SIGTERM)
+        recorder.send_signal(signal.SIGINT)    # SIGTERM: exit 143
         output, _ = recorder.communicate(timeout=120)
         with open(os.path.join(bag_dir, 'metadata.yaml'), encoding='utf-8') as stream:
             metadata = bm.BagMetadata.from_yaml(stream.read())

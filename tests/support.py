@@ -118,3 +118,26 @@ class ScriptRun:
     def finish(self, timeout=240):
         out, err = self.process.communicate(timeout=timeout)
         return self.process.returncode, out, err
+
+
+def read_until(process, needle, timeout):
+    """The output of `process` (text, stdout=PIPE) line by line until a line holds
+    `needle`, the process closes its output or `timeout` s passed; what was read."""
+    import selectors
+    lines = []
+    deadline = time.monotonic() + timeout
+    selector = selectors.DefaultSelector()
+    selector.register(process.stdout, selectors.EVENT_READ)
+    try:
+        while time.monotonic() < deadline:
+            if not selector.select(timeout=max(0.0, deadline - time.monotonic())):
+                continue
+            line = process.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if needle in line:
+                break
+    finally:
+        selector.close()
+    return ''.join(lines)

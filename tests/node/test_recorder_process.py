@@ -120,7 +120,7 @@ def test_stop_signal_closes_a_readable_bag(ros_context, spin_until, tmp_path, si
             process.kill()
             process.communicate()
         graph.close()
-    assert process.returncode == 0, output
+    assert process.returncode == (0 if signum == signal.SIGINT else 143), output
     assert 'Traceback' not in output
     assert 'recording 12 topics to %s' % bag_dir in output
     assert '%s: stopping' % signal.Signals(signum).name in output

@@ -338,5 +338,5 @@ def test_process_exits_cleanly_on_sigterm(ros_domain_id):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 0, output.decode(errors='replace')
+    assert proc.returncode == 143, output.decode(errors='replace')    # terminated
     assert b'Traceback' not in output

@@ -2,10 +2,8 @@
 
 import math
 import os
-import selectors
 import signal
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -17,7 +15,7 @@ from rclpy.qos import QoSDurabilityPolicy, QoSReliabilityPolicy
 
 from nav_msgs.msg import Path as PathMsg
 from ompr_msgs.msg import TaskReference
-from support import installed_executable
+from support import installed_executable, read_until
 
 from ompr_contour_ctrl.conversions import path_positions, samples_from_task_reference
 from ompr_contour_ctrl.core.frenet import archimedean_length
@@ -177,27 +175,6 @@ def _start(*ros_args):
                             env=dict(os.environ))
 
 
-def _read_until(process, needle, timeout):
-    """Output lines until one contains `needle` (or the process ends / the deadline)."""
-    lines = []
-    deadline = time.monotonic() + timeout
-    selector = selectors.DefaultSelector()
-    selector.register(process.stdout, selectors.EVENT_READ)
-    try:
-        while time.monotonic() < deadline:
-            if not selector.select(timeout=max(0.0, deadline - time.monotonic())):
-                continue
-            line = process.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if needle in line:
-                break
-    finally:
-        selector.close()
-    return ''.join(lines)
-
-
 @pytest.mark.parametrize('args, parameter', [
     (['-p', 'path:=helix'], 'path'),
     (['-p', 'path:=line', '-p', 'duration:=-1.0'], 'duration'),
@@ -212,8 +189,7 @@ def test_executable_exits_non_zero_naming_the_parameter(args, parameter):
         if process.poll() is None:
             process.kill()
     assert process.returncode == 2
-    assert "parameter '%s'" % parameter in output
-    assert 'ERROR' in output
+    assert "trajectory_planner: error: parameter '%s'" % parameter in output
     assert 'Traceback' not in output
 
 
@@ -221,14 +197,14 @@ def test_executable_exits_non_zero_naming_the_parameter(args, parameter):
 def test_executable_stops_cleanly(signum):
     process = _start('-p', 'path:=arc')
     try:
-        output = _read_until(process, 'published arc', timeout=60)
+        output = read_until(process, 'published arc', timeout=60)
         assert 'published arc' in output
         process.send_signal(signum)
         rest, _ = process.communicate(timeout=30)
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == 0
+    assert process.returncode == (0 if signum == signal.SIGINT else 143)
     assert 'Traceback' not in output + rest
 
 

@@ -23,8 +23,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'trajectory_planner = ompr_contour_ctrl.nodes.trajectory_planner:main',
-            'contour_controller = ompr_contour_ctrl.nodes.contour_controller:main',
+            'trajectory_planner = ompr_contour_ctrl.executables:trajectory_planner',
+            'contour_controller = ompr_contour_ctrl.executables:contour_controller',
             'stability_report = ompr_contour_ctrl.nodes.stability_report:main',
         ],
     },

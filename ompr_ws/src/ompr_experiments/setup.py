@@ -24,11 +24,11 @@ setup(
     entry_points={
         'console_scripts': [
             'doctor = ompr_experiments.nodes.doctor:main',
-            'recorder = ompr_experiments.nodes.recorder:main',
+            'recorder = ompr_experiments.executables:recorder',
             'bag_tool = ompr_experiments.cli.bag_tool:main',
             'catalog = ompr_experiments.cli.catalog:main',
             'batch = ompr_experiments.cli.batch:main',
-            'plant_and_controller = ompr_experiments.nodes.plant_and_controller:main',
+            'plant_and_controller = ompr_experiments.executables:plant_and_controller',
         ],
     },
 )

@@ -23,7 +23,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'serial_inverse_solver = ompr_kinematics.nodes.serial_inverse_solver:main',
+            'serial_inverse_solver = ompr_kinematics.executables:serial_inverse_solver',
         ],
     },
 )

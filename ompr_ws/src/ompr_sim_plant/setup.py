@@ -23,7 +23,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'servo_plant = ompr_sim_plant.nodes.servo_plant:main',
+            'servo_plant = ompr_sim_plant.executables:servo_plant',
         ],
     },
 )

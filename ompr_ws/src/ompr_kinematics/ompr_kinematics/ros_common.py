@@ -38,6 +38,7 @@ import sys
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
                        QoSReliabilityPolicy)
 
+from . import startup
 # rclpy's own parameter names and the unknown-name check live with the parameter tables
 # (ompr_kinematics.parameter_table: pure, no rclpy).
 from .parameter_table import ROS_OWN_PARAMETERS, unknown_parameters
@@ -133,7 +134,9 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
              companions=()):
     """main() of a node: init, construct, spin, clean shutdown; returns the exit status.
 
-    - 0 on Ctrl-C / SIGTERM (no traceback), also when a signal came during construction;
+    - SIGINT (Ctrl-C) ends it with 0, SIGTERM with 143 (ompr_kinematics.startup: the
+      signal interrupts whatever runs, construction and long callbacks included; no
+      traceback), unless the node had decided a non-zero status;
     - 2 when construction raises a ValueError or one of `config_errors` (message printed
       as "<name>: error: ..."; UnknownParameterError is a ValueError); an exception
       raised later, in a callback, ends the process with its traceback (exit 1);
@@ -149,9 +152,10 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=args)
+    installed = startup.install()
     nodes = []
     try:
+        rclpy.init(args=args)
         current = name
         try:
             nodes.append(factory())
@@ -160,10 +164,12 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
                 nodes.append(companion())
         except (ValueError,) + tuple(config_errors) as error:
             if not rclpy.ok():
-                return 0      # a signal shut the context down during construction
+                return _stopped(nodes)  # a signal shut the context down during construction
             print('%s: error: %s' % (current, error), file=sys.stderr)
             return 2
         node = nodes[0]
+        if startup.received() is not None:
+            return _stopped(nodes)      # a signal came, its exception swallowed by a library
         executor = make_executor(kind=executor_kind)
         for each in nodes:
             executor.add_node(each)
@@ -180,17 +186,26 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
             if rclpy.ok():
                 _tell_primary(node, error)
             raise
-        return getattr(node, 'exit_code', None) or 0
+        return _stopped(nodes, getattr(node, 'exit_code', None) or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        return _stopped(nodes)
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok() and startup.received() is None:
             raise
-        return 0          # a signal shut the context down while the node was being set up
+        return _stopped(nodes)  # a signal shut the context down while the node was set up
     finally:
         for each in reversed(nodes):
             each.destroy_node()
         rclpy.try_shutdown()
+        if installed:
+            startup.uninstall()
+
+
+def _stopped(nodes, status=0):
+    """The exit status: the primary node's own non-zero one, else by the signal that
+    stopped the process (startup.exit_status: SIGINT 0, SIGTERM 143), else `status`."""
+    own = getattr(nodes[0], 'exit_code', None) if nodes else None
+    return startup.exit_status(startup.received(), own or status)
 
 
 def _tell_primary(node, error):

@@ -18,16 +18,14 @@ Parameters (read-only; `ros2 param describe` shows units and ranges):
                  that of one pass; the pass windows go into the path parameters)
   surface.type, surface.z0, surface.radius
   the path type's parameters: mirror_diameter, pitch (tool paths), <type>.<name> others
-Defaults are the preset's. An invalid parameter logs an error naming it and the node
-exits with status 2.
+Defaults are the preset's. An invalid parameter is named ("trajectory_planner: error:
+parameter 'x': ...") and the node exits with status 2.
 """
 
 import re
 import sys
 from dataclasses import replace
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
                        QoSReliabilityPolicy)
@@ -37,6 +35,7 @@ from ompr_msgs.msg import TaskReference
 
 from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
                                              declare_table, unknown_parameters)
+from ompr_kinematics.ros_common import run_node
 
 from ompr_contour_ctrl.conversions import path_from_samples, task_reference_from_samples
 from ompr_contour_ctrl.core.trajectories import (SURFACE_PARAMS, TIMING_PARAMS,
@@ -46,7 +45,6 @@ from ompr_contour_ctrl.core.trajectories import (SURFACE_PARAMS, TIMING_PARAMS,
 NODE_NAME = 'trajectory_planner'
 TASK_REFERENCE_TOPIC = '/ompr/task_reference'
 PATH_TOPIC = '/ompr/path'
-EXIT_INVALID_PARAMETER = 2
 LATCHED_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
                          reliability=QoSReliabilityPolicy.RELIABLE,
                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
@@ -102,15 +100,15 @@ def parameter_names(path_type):
 class TrajectoryPlanner(Node):
     """Plans the trajectory given by its parameters and publishes it latched.
 
-    Raises PathParameterError (after logging it) when a parameter is invalid.
+    Raises PathParameterError (a ValueError: exit 2 through run_node, which prints it)
+    when a parameter is invalid.
     """
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         try:
             self.plan = self._plan_from_parameters()
-        except PathParameterError as error:
-            self.get_logger().error('invalid %s' % error)
+        except PathParameterError:
             self.destroy_node()
             raise
         self._reference_publisher = self.create_publisher(
@@ -173,28 +171,9 @@ class TrajectoryPlanner(Node):
 
 
 def main(args=None):
-    """Plan, publish, spin until Ctrl-C / SIGTERM (exit 0); invalid parameters exit 2."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        executor = SingleThreadedExecutor()
-        node = TrajectoryPlanner()
-        executor.add_node(node)
-        executor.spin()
-    except PathParameterError:
-        return EXIT_INVALID_PARAMETER           # already logged by the node
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # SIGINT / SIGTERM shut the context down while the node was starting (rclpy then
-        # fails to create entities or wait sets): that is a clean stop too.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Plan, publish, spin until Ctrl-C (exit 0) / SIGTERM (exit 143); an invalid
+    parameter exits 2 (ros_common.run_node)."""
+    return run_node(TrajectoryPlanner, NODE_NAME, args=args)
 
 
 if __name__ == '__main__':

@@ -22,7 +22,8 @@ snapshot (bounded memory; after SIGKILL every written chunk is recoverable with
 queue instead.
 
 SIGINT / SIGTERM: keeps taking messages until none came for 50 ms (at most
-`drain_timeout`), closes the bag (summary, metadata.yaml) and exits 0.
+`drain_timeout`), closes the bag (summary, metadata.yaml) and exits 0 (SIGINT) or 143
+(SIGTERM).
 """
 
 import collections
@@ -53,6 +54,7 @@ from ompr_experiments.core.recorded_topics import (DEFAULT_TOPIC_NAMES, GRAPH_TO
                                                    RUN_DESCRIPTION_TOPIC, adapt_request)
 from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
                                              declare_table)
+from ompr_kinematics import startup
 from ompr_kinematics.ros_common import UnknownParameterError, check_parameters, make_executor
 
 NODE_NAME = 'recorder'
@@ -747,16 +749,20 @@ def _size(size):
 
 
 def main(args=None):
-    """Record until SIGINT / SIGTERM (exit 0); bad parameters or a refused output exit 2."""
+    """Record until SIGINT (exit 0) / SIGTERM (exit 143), closing the bag; bad parameters
+    or a refused output exit 2."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     signals = []
 
     def on_signal(signum, frame):
         signals.append(signum)
+        startup.note(signum)
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    if startup.received() is not None:      # one came while starting (ompr_kinematics.startup)
+        on_signal(startup.received(), None)
     node = None
     executor = None
     code = 0
@@ -788,7 +794,8 @@ def main(args=None):
                 elif time.monotonic() - since >= _QUIET:
                     break
         node.close()
-        code = EXIT_FAILURE if node.failed else 0
+        code = EXIT_FAILURE if node.failed else startup.exit_status(
+            signals[0] if signals else None)      # SIGTERM: 143 (ompr_kinematics.startup)
     except KeyboardInterrupt:
         code = 0
     finally:

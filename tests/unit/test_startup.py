@@ -1,0 +1,39 @@
+"""ompr_kinematics.startup in this process: a signal raises Interrupted (a
+KeyboardInterrupt) once, later ones are only recorded; the exit status rule; uninstall
+puts the previous handlers back."""
+
+import os
+import signal
+
+import pytest
+
+from ompr_kinematics import startup
+
+
+@pytest.fixture
+def installed():
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    assert startup.install()
+    assert not startup.install()                  # idempotent
+    try:
+        yield
+    finally:
+        startup.uninstall()
+    assert {s: signal.getsignal(s) for s in previous} == previous
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_the_first_signal_raises_the_next_is_recorded(installed, signum):
+    with pytest.raises(KeyboardInterrupt) as caught:
+        os.kill(os.getpid(), signum)         # the handler runs at the next bytecode
+    assert isinstance(caught.value, startup.Interrupted) and caught.value.signum == signum
+    os.kill(os.getpid(), signal.SIGINT)     # while stopping: no second exception
+    assert startup.received() == signum
+
+
+def test_exit_status():
+    assert startup.exit_status(None) == 0
+    assert startup.exit_status(signal.SIGINT) == 0
+    assert startup.exit_status(signal.SIGTERM) == 143
+    assert startup.exit_status(signal.SIGTERM, 1) == 1        # the node's own failure stays
+    assert startup.exit_status(signal.SIGINT, 2) == 2
