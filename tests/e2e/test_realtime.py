@@ -12,7 +12,7 @@ realtime): right answers, or a named failure with a non-zero exit.
 Pass criterion on a loaded 2-core CI machine. A real-time answer equals the lock-step one
 only while commands come in time; a controller that stalls for a few periods changes it
 (measured in the core, the short arc below: a 16 ms stall multiplies ff_ccc's 1.4 um by 9-20
-and pid's 21 um by 1.0-1.3; at 500 Hz ten 1-period-late commands in a hundred move pid by
+and pid's 26 um by 1.0-1.3; at 500 Hz ten 1-period-late commands in a hundred move pid by
 < 10 %). So: pid, 500 Hz, a 1.5 s reference, the plant's default stale_command_limit
 (0.02 s: a longer stall is a hold, a named failure) and deadline_miss_limit 0.5 (late
 commands allowed). Every attempt must be right (exit 0, within 2x) or fail named
