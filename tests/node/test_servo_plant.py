@@ -303,8 +303,8 @@ def test_realtime_stops_on_more_deadline_misses_than_allowed(graph, spin_until):
     assert g.plant.exit_code == 1
     assert g.plant.allowed_misses == 4
     st = g.plant.stats
-    # it stops at the first miss beyond the allowed 4 (more when this busy machine delays
-    # an answer further: no hold within stale_command_limit 1 s)
+    # it stops at the first miss beyond the allowed 4; a busy machine may delay an answer
+    # by more than one step (worst lateness), never to a hold (stale_command_limit 1 s)
     assert st['late'] == 5 and st['missing'] == 0 and st['held'] == 0
     assert st['worst_late_steps'] >= 1
     assert spin_until(g.executor, lambda: any(f.code == 'deadline_misses'

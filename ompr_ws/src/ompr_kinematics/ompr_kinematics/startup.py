@@ -14,7 +14,8 @@ in an import, in a long callback (a controller building its compiled kernels for
 joint reference, the solver solving a long path) or in the spin loop, so every clean-stop
 path that handles Ctrl-C handles it; rclpy's own handler, installed by rclpy.init and
 chaining to this one, shuts the context down as well. Only the first signal raises (a
-second one during the clean-up is recorded, not raised). Handlers are installed even
+second one during the clean-up waits); where Python swallows the exception (a weakref
+callback of the import machinery) the signal is sent again. Handlers are installed even
 where the parent left SIGINT ignored (a background job of a non-interactive shell, as
 scripts start their nodes), which would otherwise make the node deaf to SIGINT until
 rclpy.init.
@@ -36,7 +37,10 @@ import threading
 __all__ = ['Interrupted', 'install', 'uninstall', 'note', 'received', 'exit_status', 'run']
 
 _HANDLED = (signal.SIGINT, signal.SIGTERM)
-_state = {'installed': False, 'received': None}     # installed: the replaced handlers
+# installed: the handlers install() replaced; received: the first signal; raised: whether
+# its Interrupted is on its way (later signals only wait); hook: the previous
+# sys.unraisablehook
+_state = {'installed': False, 'received': None, 'raised': False, 'hook': None}
 
 
 class Interrupted(KeyboardInterrupt):
@@ -48,10 +52,25 @@ class Interrupted(KeyboardInterrupt):
 
 
 def _handler(signum, _frame):
-    if _state['received'] is not None:
+    if _state['raised']:
         return                      # already stopping: let the clean-up finish
-    _state['received'] = signum
-    raise Interrupted(signum)
+    if _state['received'] is None:
+        _state['received'] = signum
+    _state['raised'] = True
+    raise Interrupted(_state['received'])
+
+
+def _unraisable(unraisable):
+    """sys.unraisablehook: an Interrupted raised where Python swallows exceptions (a
+    weakref callback of the import machinery, a __del__) is not lost: the signal is sent
+    once more, from a thread, so that the handler raises again in the main flow."""
+    if not isinstance(unraisable.exc_value, Interrupted):
+        _state['hook'](unraisable)
+        return
+    _state['raised'] = False
+    timer = threading.Timer(0.01, os.kill, (os.getpid(), unraisable.exc_value.signum))
+    timer.daemon = True
+    timer.start()
 
 
 def install():
@@ -63,7 +82,8 @@ def install():
     _state['installed'] = {signum: signal.getsignal(signum) for signum in _HANDLED}
     for signum in _HANDLED:
         signal.signal(signum, _handler)
-    _state['received'] = None
+    _state.update(received=None, raised=False, hook=sys.unraisablehook)
+    sys.unraisablehook = _unraisable
     return True
 
 
@@ -73,6 +93,7 @@ def uninstall():
     if previous is not False:
         for signum, handler in previous.items():
             signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+        sys.unraisablehook = _state['hook']
         _state['installed'] = False
 
 
