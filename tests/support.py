@@ -4,6 +4,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import time
 
 import psutil
 
@@ -108,6 +109,7 @@ class ScriptRun:
         return False
 
     def node_processes(self, node):
+        """psutil.Process of every process of the run whose command line names `node`."""
         try:
             children = psutil.Process(self.process.pid).children(recursive=True)
         except psutil.NoSuchProcess:
@@ -173,3 +175,24 @@ def error_ramp(error, span):
     i = min(int(x), 3)
     s = x - i
     return tuple(a * (1.0 - s) + b * s for a, b in zip(COLOR_STOPS[i], COLOR_STOPS[i + 1]))
+def read_until(process, needle, timeout):
+    """The output of `process` (text, stdout=PIPE) line by line until a line holds
+    `needle`, the process closes its output or `timeout` s passed; what was read."""
+    import selectors
+    lines = []
+    deadline = time.monotonic() + timeout
+    selector = selectors.DefaultSelector()
+    selector.register(process.stdout, selectors.EVENT_READ)
+    try:
+        while time.monotonic() < deadline:
+            if not selector.select(timeout=max(0.0, deadline - time.monotonic())):
+                continue
+            line = process.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if needle in line:
+                break
+    finally:
+        selector.close()
+    return ''.join(lines)

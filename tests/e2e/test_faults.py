@@ -32,7 +32,7 @@ from support import ScriptRun as Run
 
 pytestmark = pytest.mark.e2e
 
-SCRIPT = REPO / 'scripts' / 'run_experiment.sh'
+SCRIPT = ScriptRun.SCRIPT
 PERIOD_NS = 1_000_000
 
 

@@ -25,11 +25,12 @@ setup(
     entry_points={
         'console_scripts': [
             'doctor = ompr_experiments.nodes.doctor:main',
-            'recorder = ompr_experiments.nodes.recorder:main',
+            'recorder = ompr_experiments.executables:recorder',
             'bag_tool = ompr_experiments.cli.bag_tool:main',
+            'catalog = ompr_experiments.cli.catalog:main',
             'batch = ompr_experiments.cli.batch:main',
-            'plant_and_controller = ompr_experiments.nodes.plant_and_controller:main',
-            'marker_publisher = ompr_experiments.nodes.marker_publisher:main',
+            'plant_and_controller = ompr_experiments.executables:plant_and_controller',
+            'marker_publisher = ompr_experiments.executables:marker_publisher',
             'study = ompr_experiments.cli.study:main',
         ],
     },

@@ -43,6 +43,8 @@ from ompr_contour_ctrl.nodes.trajectory_planner import parameter_names
 from ompr_experiments.cli.run_output import (LOGS_DIR, OutputError, check_output,
                                              create_output)
 from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file, load_robot
+from ompr_kinematics.parameter_table import ParameterValueError
+from ompr_experiments.node_parameters import check_parameter_file
 
 GRAPH_NODES = ('trajectory_planner', 'serial_inverse_solver', 'servo_plant',
                'contour_controller', 'recorder', 'marker_publisher')
@@ -144,41 +146,13 @@ def _given_by(user, source, node, key):
     return ''
 
 
-def _node_parameter_names():
-    """{node: the parameter names it declares} of the graph's nodes other than the planner
-    (whose names depend on the path type and are checked below)."""
-    from ompr_contour_ctrl.nodes import contour_controller
-    from ompr_experiments.nodes import marker_publisher, recorder
-    from ompr_kinematics.nodes import serial_inverse_solver
-    from ompr_sim_plant.nodes import servo_plant
-    return {'serial_inverse_solver': serial_inverse_solver.PARAMETER_NAMES,
-            'servo_plant': servo_plant.PARAMETER_NAMES,
-            'contour_controller': contour_controller.PARAMETER_NAMES,
-            'recorder': recorder.PARAMETER_NAMES,
-            'marker_publisher': marker_publisher.PARAMETER_NAMES}
-
-
-def _check_node_parameters(user, source):
-    """An unknown key in a node's section (or in /**) of the user's file: RunConfigError
-    naming file, node, key and the node's parameters (the nodes would refuse it too, but
-    only once started)."""
-    from ompr_kinematics.ros_common import unknown_parameters
-    for node, names in _node_parameter_names().items():
-        for section in ('**', node):
-            unknown = unknown_parameters(user.get(section, {}), names)
-            if unknown:
-                raise RunConfigError('%s: %s.ros__parameters.%s: unknown parameter of node %s '
-                                     '(a typo? its parameters: %s)' % (
-                                         source, '/**' if section == '**' else node,
-                                         unknown[0], node, ', '.join(sorted(names))))
-
-
 def rate_limits():
     """(lowest, highest) control rate, Hz, both the plant and the controller accept (their
     control_rate descriptors)."""
-    from ompr_contour_ctrl.nodes.contour_controller import CONTROL_RATE_RANGE as controller
-    from ompr_sim_plant.nodes.servo_plant import CONTROL_RATE_RANGE as plant
-    return max(plant[0], controller[0]), min(plant[1], controller[1])
+    from ompr_contour_ctrl.nodes.contour_controller import PARAMETERS as controller
+    from ompr_sim_plant.nodes.servo_plant import PARAMETERS as plant
+    low, high = zip(plant['control_rate'].range, controller['control_rate'].range)
+    return max(low), min(high)
 
 
 def _check_options(options):
@@ -382,8 +356,6 @@ def prepare(options):
     except OutputError as error:
         raise RunConfigError(str(error))
     user = load_parameter_file(options.params) if options.params else {}
-    _check_node_parameters(user, options.params)
-    # (the per-node parameter type and range check goes here)
     where = {'file': options.params,
              'given': lambda key: _given_by(user, options.params, 'trajectory_planner', key)}
     run_planner = {'path': path}
@@ -396,6 +368,11 @@ def prepare(options):
     planner.update(added)
     run_planner.update(added)
     reference = _check_trajectory(path, planner, options, where)
+    path_type = resolve_spec(path, presets_file=planner.get('presets_file') or None).path_type
+    try:            # every node's section: known keys, types and ranges (the node tables)
+        check_parameter_file(user, options.params, path_type)
+    except ParameterValueError as error:
+        raise RunConfigError(str(error))
     robot_file, gains_file = _robot_and_gains(options, user, options.params)
 
     robot = {'robot_file': robot_file}

@@ -28,8 +28,6 @@ import collections
 import time
 
 import numpy as np
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
@@ -48,52 +46,33 @@ from ompr_kinematics.conversions import msg_to_task_samples
 from ompr_kinematics.core.parallel import ForwardKinematicsError
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import LATCHED, check_parameters, run_node
 from ompr_kinematics.wire import CdrError, JointStateReader, read_contour_error_world
 
 NODE_NAME = 'marker_publisher'
 NS = 1_000_000_000
 _DEFAULTS = MarkerOptions()
-_STRING, _DOUBLE, _INTEGER = (ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_DOUBLE,
-                              ParameterType.PARAMETER_INTEGER)
-
-
-def _range(low, high):
-    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-
-
-def _integers(low, high):
-    return [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
-
-
-# The node's parameters: (name, default, descriptor), declared at once.
-PARAMETERS = (
-    ('robot_file', '', ParameterDescriptor(
-        name='robot_file', type=_STRING, read_only=True,
-        description="robot description YAML of the run ('' = the package's default robot)")),
-    ('rate', _DEFAULTS.rate, ParameterDescriptor(
-        name='rate', type=_DOUBLE, read_only=True, floating_point_range=_range(0.1, 1000.0),
-        description='Hz of sim time: one scene per viewer period (the first joint state at '
-                    'or after each multiple of 1/rate)')),
-    ('error_gain', _DEFAULTS.error_gain, ParameterDescriptor(
-        name='error_gain', type=_DOUBLE, read_only=True, floating_point_range=_range(1.0, 1e7),
-        description='1, magnification of the contour error arrow drawn at the tool')),
-    ('color_range', _DEFAULTS.color_range, ParameterDescriptor(
-        name='color_range', type=_DOUBLE, read_only=True,
-        floating_point_range=_range(1e-9, 1.0),
-        description='m, contour error at the red end of the trace colours (0 is blue)')),
-    ('trace_points', _DEFAULTS.trace_points, ParameterDescriptor(
-        name='trace_points', type=_INTEGER, read_only=True, integer_range=_integers(2, 100000),
-        description='most points of the tool trace (every second one dropped when full)')),
-    ('path_points', _DEFAULTS.path_points, ParameterDescriptor(
-        name='path_points', type=_INTEGER, read_only=True, integer_range=_integers(2, 100000),
-        description='most points of the drawn reference path')),
-    ('nice', 5, ParameterDescriptor(
-        name='nice', type=_INTEGER, read_only=True, integer_range=_integers(0, 19),
-        description='scheduling niceness of every thread of the process (Linux): the plant '
-                    'and the controller run first on a busy CPU; 0 leaves it as started')),
-)
-PARAMETER_NAMES = tuple(name for name, _, _ in PARAMETERS)
+# The node's parameters, declared at once (prepare_run checks parameter files against the
+# table before any node starts; ompr_experiments.cli.catalog lists it).
+PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('robot_file', '', "Robot description YAML of the run ('' = the package's default "
+          'robot)'),
+    Param('rate', _DEFAULTS.rate, 'Sim-time rate of the scenes: one per viewer period (the '
+          'first joint state at or after each multiple of 1/rate)', unit='Hz',
+          range=(0.1, 1000.0)),
+    Param('error_gain', _DEFAULTS.error_gain, 'Magnification of the contour error arrow drawn '
+          'at the tool', range=(1.0, 1e7)),
+    Param('color_range', _DEFAULTS.color_range, 'Contour error at the red end of the trace '
+          'colours (0 is blue)', unit='m', range=(1e-9, 1.0)),
+    Param('trace_points', _DEFAULTS.trace_points, 'Most points of the tool trace (every second '
+          'one dropped when full)', range=(2, 100000)),
+    Param('path_points', _DEFAULTS.path_points, 'Most points of the drawn reference path',
+          range=(2, 100000)),
+    Param('nice', 5, 'Scheduling niceness of every thread of the process (Linux): the plant '
+          'and the controller run first on a busy CPU; 0 leaves it as started', range=(0, 19)),
+])
+PARAMETER_NAMES = PARAMETERS.names
 
 # Newest samples only: a slow viewer skips states instead of asking for them again.
 STATE_QOS = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
@@ -113,7 +92,7 @@ class MarkerPublisher(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        values = {p.name: p.value for p in self.declare_parameters('', PARAMETERS)}
+        values = declare_table(self, PARAMETERS)
         check_parameters(self)               # an unknown parameter: destroyed, raised
         try:
             options = options_from_parameters(values)
