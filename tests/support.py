@@ -75,6 +75,8 @@ class ScriptRun:
     after the test if still running. `log(node)` reads --out/logs/<node>.log as it is
     written; `quiet=False` keeps the script's progress output."""
 
+    SCRIPT = RUN_EXPERIMENT
+
     def __init__(self, tmp, *args, domain=None, stop_after_test=True, quiet=True):
         import signal  # noqa: F401  (kill_node)
         self.work = tmp / 'work'

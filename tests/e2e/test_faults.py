@@ -32,7 +32,7 @@ from support import ScriptRun as Run
 
 pytestmark = pytest.mark.e2e
 
-SCRIPT = ScriptRun.SCRIPT
+SCRIPT = Run.SCRIPT
 PERIOD_NS = 1_000_000
 
 
