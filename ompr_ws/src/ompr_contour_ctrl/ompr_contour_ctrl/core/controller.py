@@ -25,10 +25,12 @@ from ompr_kinematics.core.jit import HAVE_JIT, kernel
 from ompr_kinematics.core.robot import OmprRobot
 
 from .contour_error import osculating_circle_1, tangential_1
-from .cross_coupling import CrossCouplingController
-from . import ilc as _ilc
 from .reference_interpolation import LinearReference, QuinticReference
-from .stability import check_gains
+from .strategies.base import (Command, Measurement, ReferenceSample, StrategyContext,
+                              StrategyError, StrategyFault)
+from .strategies.paper import PaperStrategy
+from .strategies.registry import strategy_class
+from .trajectories.passes import pass_windows
 
 _HEAD_STEP = 1e-6   # rad, central-difference step of the heads' tool Jacobian
 
@@ -221,19 +223,20 @@ def _step_kernel(t, q, coefficients, values, cf, ci, integral, derivative, previ
 
 
 class ContourController:
-    """Fig. 7 for one reference: `step(k, q, qdot)` -> ControlOutput.
+    """Fig. 7 for one reference, with any registered strategy: `step(k, q, qdot)` ->
+    ControlOutput.
 
     robot_model: the (nominal) RobotModel; reference: JointSamples with its TaskSamples;
-    config: ControllerConfig; strategy: 'pid' | 'ccc' | 'ff_ccc' | 'ff_ccc_ilc' (ff_ccc
-    plus iterative learning across the reference's passes, ilc.py); control_period in s.
-    check_stability: refuse a gain set whose linearised closed loop is unstable
-    (stability.check_gains at a few reference samples; raises StabilityError, a ValueError).
-    check_convergence (default: check_stability): refuse a learning law that violates the
-    ILC convergence condition (ilc.check_convergence; LearningConvergenceError, a
-    ValueError).
-    fast: None (default) steps on the compiled kernel when numba is installed, True on the
-    kernel anyway (plain Python without numba: slow, for tests), False on the reference
-    path (step_reference).
+    config: ControllerConfig; strategy: a registered strategy name (strategies.registry:
+    'pid' | 'ccc' | 'ff_ccc' | 'ff_ccc_ilc' of Fig. 7 and ilc.py, the published baselines,
+    other packages' entry points); control_period in s.
+    check_stability: run the strategy's model-based start-up check (Strategy.check_stability;
+    for Fig. 7 stability.check_gains at a few reference samples; raises StabilityError, a
+    ValueError). check_convergence (default: check_stability): a learning strategy's
+    convergence condition (ilc.check_convergence; LearningConvergenceError, a ValueError).
+    fast: None (default) steps the Fig. 7 strategies on the compiled kernel when numba is
+    installed, True on the kernel anyway (plain Python without numba: slow, for tests),
+    False on the reference path (generic_period). Other strategies run generic_period.
     """
 
     def __init__(self, robot_model, reference, config, strategy, control_period,
@@ -242,39 +245,61 @@ class ContourController:
             raise ValueError('the joint reference carries no task reference (Frenet frames)')
         self.model = robot_model
         self.config = config
-        self.strategy = config.strategy(strategy)
+        self.strategy = config.strategy(strategy)      # StrategyConfig
         self.period = float(control_period)
         self.osculating = config.estimator == 'osculating_circle'
         self.reference = reference
         self.robot = OmprRobot(robot_model)
-        if check_stability:
-            check_gains(robot_model, config, self.strategy.name, reference, self.period,
-                        robot=self.robot)
+        cls = strategy_class(self.strategy.name)
+        self.joints = QuinticReference(reference.time, reference.position, reference.velocity,
+                                       reference.acceleration)
+        fig7 = self.strategy.parameters is None
+        self._precompute(reference, force=self.strategy.torque_feedforward or not fig7)
+        self.velocity_gains = np.array([self.strategy.speed_feedforward_gain] * 3
+                                       + [config.head_speed_feedforward_gain] * 2)
+        self._pid_gains = np.array([0.0] * 3 + [config.head_speed_feedforward_gain] * 2)
+        self._extras = None
+        self.context = StrategyContext(
+            name=self.strategy.name, model=robot_model, robot=self.robot,
+            reference=reference, config=config, parameters=self.strategy.parameters or {},
+            period=self.period, source=config.source, tables=self)
+        try:
+            self.implementation = cls(self.context)
+        except StrategyError:
+            raise
+        except (ValueError, np.linalg.LinAlgError) as error:
+            raise StrategyError('strategy %s cannot be built for this reference: %s'
+                                % (self.strategy.name, error)) from error
+        self.stability = self.implementation.check_stability() if check_stability else None
         if check_convergence is None:
             check_convergence = check_stability
         self.convergence = None
-        if self.strategy.learning is not None and check_convergence:
-            self.convergence = _ilc.check_convergence(
-                robot_model, config, self.strategy, reference, self.period, robot=self.robot)
-        self.joints = QuinticReference(reference.time, reference.position, reference.velocity,
-                                       reference.acceleration)
-        self._precompute(reference)
-        gains = self.strategy.cross_coupling_controller
-        self.cross_coupling = CrossCouplingController(
-            gains.kp, gains.ki, gains.kd, gains.derivative_filter_time, gains.output_limit,
-            self.period) if self.strategy.cross_coupling else None
-        self.velocity_gains = np.array([self.strategy.speed_feedforward_gain] * 3
-                                       + [config.head_speed_feedforward_gain] * 2)
-        self.learning = None
+        learning_check = getattr(self.implementation, 'check_convergence', None)
+        if learning_check is not None and check_convergence:
+            self.convergence = learning_check()
         self.reset()
         self.fast = HAVE_JIT if fast is None else bool(fast)
         if self.fast:
             self._setup_fast()
-        if self.strategy.learning is not None:
-            self.learning = _ilc.IterativeLearning(self, self.strategy.learning, self.period)
+
+    @property
+    def cross_coupling(self):
+        """G_c of a Fig. 7 strategy (its state), else None."""
+        return getattr(self.implementation, 'cross_coupling', None)
+
+    @property
+    def learning(self):
+        """The learning law of ff_ccc_ilc (ilc.IterativeLearning), else None."""
+        return getattr(self.implementation, 'learning', None)
+
+    @property
+    def fused(self):
+        """Whether step_into runs (the compiled Fig. 7 period, no learning)."""
+        return self.fast and self.learning is None and \
+            type(self.implementation).period is PaperStrategy.period
 
     # -- offline part, vectorised over the reference samples ---------------------------
-    def _precompute(self, ref):
+    def _precompute(self, ref, force=True):
         task = ref.task
         q = ref.position
         frenet = np.stack([task.tangent, task.normal, task.binormal], axis=-1)   # R_F columns
@@ -286,11 +311,9 @@ class ContourController:
             j_e = self.robot.paper_error_jacobian(q, world=True)   # eq. (37): J of O2
         j_e_inv = np.linalg.inv(j_e)
         j_heads = self._head_jacobian(q)
-        force = np.zeros((q.shape[0], 3))
-        if self.strategy.torque_feedforward:
-            force = self._inverse_dynamics(ref)
+        dynamic_force = self._inverse_dynamics(ref) if force else np.zeros((q.shape[0], 3))
         columns = [frenet.reshape(-1, 9), curvature[:, None], j_e.reshape(-1, 9),
-                   j_e_inv.reshape(-1, 9), j_heads.reshape(-1, 6), force]
+                   j_e_inv.reshape(-1, 9), j_heads.reshape(-1, 6), dynamic_force]
         self._layout = np.cumsum([0] + [c.shape[1] for c in columns])
         self.samples = LinearReference(ref.time, np.concatenate(columns, axis=1))
 
@@ -322,11 +345,9 @@ class ContourController:
 
     # -- online part -------------------------------------------------------------------
     def reset(self):
-        """Back to the start: G_c's state and, for ff_ccc_ilc, everything learned."""
-        if self.cross_coupling is not None:
-            self.cross_coupling.reset()
-        if self.learning is not None:
-            self.learning.reset()
+        """Back to the start: the strategy's state (G_c's; for ff_ccc_ilc everything
+        learned)."""
+        self.implementation.reset()
 
     def _unpack(self, row):
         s = self._layout
@@ -365,43 +386,10 @@ class ContourController:
                      *self._scratch3, True, np.empty(_OUT_SIZE))
 
     def step(self, k, q_measured, qdot_measured):
-        """Control period k (t = k T): measured joint state in, command + contour error out."""
-        if self.learning is not None:
-            return self._step_learning(k, q_measured, qdot_measured)
-        return self._step_feedback(k, q_measured, qdot_measured)
-
-    def _step_learning(self, k, q_measured, qdot_measured):
-        """ff_ccc_ilc: the feedback step on the learned reference q_ref + u (it is handed
-        q - u, u = J_e delta on the legs), then u and K_sv du/dt added to the command and
-        the outputs made relative to the desired reference again (ilc.py)."""
-        learning = self.learning
-        row = learning.row(k)
-        if row is None:
-            out = self._step_feedback(k, q_measured, qdot_measured)
-            learning.record(k, -out.tracking_error_world)
-            return out
-        u = row[0:5]
-        q = np.asarray(q_measured, dtype=float)
-        out = self._step_feedback(k, q - u, qdot_measured)
-        deviation = out.tracking_error_world + row[10:13]   # A - D against the desired D
-        learning.record(k, -deviation)
-        out.position_reference = out.position_reference + u
-        out.velocity_feedforward = out.velocity_feedforward + row[5:10]
-        out.leg_tracking_error = out.leg_tracking_error - u[:3]
-        out.tracking_error_world = deviation
-        out.error_frenet = out.error_frenet + row[13:16]
-        out.error_world = out.error_world + row[16:19]
-        return out
-
-    def _step_feedback(self, k, q_measured, qdot_measured):
-        """The Fig. 7 step (compiled kernel or step_reference)."""
-        if self.fast:
-            q = q_measured      # the array type the kernel was compiled for, else a copy
-            if type(q) is not np.ndarray or q.dtype != np.float64 or not q.flags.carray:
-                q = np.array(q, dtype=float)
-            if q.shape == (5,):
-                return self._step_fast(k, q)
-        return self.step_reference(k, q_measured, qdot_measured)
+        """Control period k (t = k T): measured joint state in, command + contour error out
+        (the strategy's period: Strategy.period). A strategy that raises or gives a
+        non-finite command raises StrategyFault naming it and the step."""
+        return self.implementation.period(self, k, q_measured, qdot_measured)
 
     def step_into(self, k, q_measured, out):
         """step() on the compiled kernel without a ControlOutput (the batch loop): its
@@ -409,8 +397,9 @@ class ContourController:
         curvature radius (m) is returned. Needs `fast` and no learning (else TypeError);
         q_measured: the measured positions, float64 C array whose first 5 values are used
         (m / rad)."""
-        if not self.fast or self.learning is not None:
-            raise TypeError('step_into needs the compiled step and no learning')
+        if not self.fused:
+            raise TypeError('step_into needs the compiled step of a Fig. 7 strategy and no '
+                            'learning')
         if out.shape[0] < _OUT_SIZE or q_measured.shape[0] < 5:
             raise ValueError('step_into needs 35 output and 5 position values, got %d, %d'
                              % (out.shape[0], q_measured.shape[0]))
@@ -444,9 +433,17 @@ class ContourController:
         return out
 
     def step_reference(self, k, q_measured, qdot_measured):
-        """step() on numpy arrays and floats: the reference implementation of the kernel."""
+        """step() on numpy arrays and floats (the reference of the compiled kernel): the
+        strategy's step() inside generic_period."""
+        return self.generic_period(self.implementation, k, q_measured, qdot_measured)
+
+    def generic_period(self, strategy, k, q_measured, qdot_measured):
+        """One period of the strategy interface: the reference sample at t = k T, the
+        contour error estimate from the measured joints (eqs. 37-39), the command
+        prefilled with pid's, strategy.step(sample, measured, command), and the command
+        checked (StrategyFault if step raised or left a non-finite or misshapen field)."""
         t = k * self.period
-        q_ref, qdot_ref, _ = self.joints.evaluate(t)
+        q_ref, qdot_ref, qddot_ref = self.joints.evaluate(t)
         frenet, curvature, j_e, j_e_inv, j_heads, force = self._unpack(self.samples.evaluate(t))
         rho = 1.0 / curvature if curvature > 0.0 else np.inf
         e_q = q_ref[:3] - q_measured[:3]                              # eq. (37) E_q
@@ -458,20 +455,42 @@ class ContourController:
             eps, eps_world = osculating_circle_1(deviation, t_, n_, b_, rho)   # eq. (39)
         else:
             eps, eps_world = tangential_1(deviation, t_, n_, b_)
-        eps, eps_world = np.array(eps), np.array(eps_world)
-        compensation = np.zeros(5)
-        eps_r = np.zeros(3)
-        if self.cross_coupling is not None:
-            eps_c = self.cross_coupling.update(eps)
-            eps_r = frenet @ eps_c                                    # eq. (42)
-            compensation[:3] = j_e @ eps_r                            # eq. (43)
-        torque = np.zeros(5)
-        torque[:3] = force
+        measured = Measurement(q_measured, qdot_measured, e_q, deviation, np.array(eps),
+                               np.array(eps_world))
+        command = Command(q_ref, np.zeros(5), self._pid_gains * qdot_ref, np.zeros(5),
+                          np.zeros(3))
+        sample = self._sample(k, t, q_ref, qdot_ref, qddot_ref, frenet, curvature, rho, j_e,
+                              j_e_inv, j_heads, force)
+        try:
+            strategy.step(sample, measured, command)
+        except Exception as error:
+            raise StrategyFault(strategy.name, k, '%s raised %s: %s' % (
+                type(strategy).__name__, type(error).__name__, error)) from error
+        fields = _checked_command(strategy.name, k, command)
         return ControlOutput(
-            step_index=int(k), position_reference=q_ref, compensation=compensation,
-            velocity_feedforward=self.velocity_gains * qdot_ref, torque_feedforward=torque,
-            error_frenet=eps, error_world=eps_world, tracking_error_world=deviation,
-            leg_tracking_error=e_q, compensation_world=eps_r, curvature_radius=rho)
+            step_index=int(k), position_reference=fields[0], compensation=fields[1],
+            velocity_feedforward=fields[2], torque_feedforward=fields[3],
+            error_frenet=measured.error_frenet, error_world=measured.error_world,
+            tracking_error_world=deviation, leg_tracking_error=e_q,
+            compensation_world=fields[4], curvature_radius=rho)
+
+    def _sample(self, k, t, q_ref, qdot_ref, qddot_ref, frenet, curvature, rho, j_e,
+                j_e_inv, j_heads, force):
+        """The ReferenceSample of period k (one object, its fields set anew each period)."""
+        extras = self._extras
+        if extras is None:
+            extras = self._extras = _ReferenceExtras(self)
+        sample = extras.sample
+        sample.k, sample.time, sample.pass_index = int(k), t, extras.pass_index(t)
+        sample.joint_position, sample.joint_velocity = q_ref, qdot_ref
+        sample.joint_acceleration = qddot_ref
+        (sample.tool_position, sample.tool_velocity,
+         sample.tool_acceleration) = extras.tool.evaluate(t)
+        sample.frenet, sample.curvature, sample.curvature_radius = frenet, curvature, rho
+        sample.error_jacobian, sample.error_jacobian_inverse = j_e, j_e_inv
+        sample.head_jacobian, sample.dynamic_force = j_heads, force
+        sample.parallel_jacobian = extras.parallel.evaluate(t).reshape(3, 3)
+        return sample
 
     def hold_output(self, k, q_measured):
         """A safe-hold command for step k: no feedforward, no compensation (the plant
@@ -482,3 +501,48 @@ class ContourController:
         return ControlOutput(int(k), q.copy(), zero5.copy(), zero5.copy(), zero5.copy(),
                              zero3.copy(), zero3.copy(), zero3.copy(), zero3.copy(),
                              zero3.copy(), float('inf'))
+
+
+_COMMAND_SHAPES = (('position_reference', (5,)), ('compensation', (5,)),
+                   ('velocity_feedforward', (5,)), ('torque_feedforward', (5,)),
+                   ('compensation_world', (3,)))
+
+
+def _checked_command(name, k, command):
+    """The command's five fields as float arrays, or StrategyFault naming the field."""
+    fields = []
+    for field_name, shape in _COMMAND_SHAPES:
+        value = np.asarray(getattr(command, field_name), dtype=float)
+        if value.shape != shape:
+            raise StrategyFault(name, k, 'command field %s has shape %s, not %s'
+                                % (field_name, value.shape, shape))
+        fields.append(value)
+    if not math.isfinite(sum(float(v.sum()) for v in fields)):
+        for (field_name, _), value in zip(_COMMAND_SHAPES, fields):
+            bad = np.flatnonzero(~np.isfinite(value))
+            if bad.size:
+                raise StrategyFault(name, k, 'non-finite command: %s[%d] = %r'
+                                    % (field_name, bad[0], float(value[bad[0]])))
+        raise StrategyFault(name, k, 'the command overflows (|values| near 1e308)')
+    return fields
+
+
+class _ReferenceExtras:
+    """What the interface's ReferenceSample has beyond the Fig. 7 kernel's table: the tool
+    reference (quintic like the joints'), the parallel Jacobian J (eq. 18) along the
+    reference and the pass windows of a multi-pass reference."""
+
+    def __init__(self, controller):
+        ref = controller.reference
+        task = ref.task
+        self.tool = QuinticReference(task.time, task.position, task.velocity,
+                                     task.acceleration)
+        jac = controller.robot.parallel.jacobian(ref.platform_position)
+        self.parallel = LinearReference(ref.time, np.asarray(jac).reshape(-1, 9))
+        windows = pass_windows(task.path_parameters)
+        self.starts = np.array([w[0] for w in windows]) if windows else np.zeros(1)
+        self.sample = ReferenceSample()
+
+    def pass_index(self, t):
+        """0-based index of the pass running at t (the last one started)."""
+        return max(int(np.searchsorted(self.starts, t + 1e-12, side='right')) - 1, 0)

@@ -5,6 +5,7 @@ A bad file raises ControllerConfigError naming the file, the key path and the re
 
 import math
 import pathlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Optional
 
@@ -14,7 +15,37 @@ from ompr_kinematics.core.package_files import package_config_file
 
 PAPER_STRATEGIES = ('pid', 'ccc', 'ff_ccc')
 LEARNING_STRATEGIES = ('ff_ccc_ilc',)      # beyond the paper: iterative learning (ilc.py)
-STRATEGIES = PAPER_STRATEGIES + LEARNING_STRATEGIES
+
+
+class _RegisteredStrategies(Sequence):
+    """The names of every registered strategy (strategies.registry.strategy_names: the
+    built-ins, the baselines and other packages' entry points), looked up when used, so
+    `name in STRATEGIES` and `', '.join(STRATEGIES)` see strategies installed later."""
+
+    def _names(self):
+        from .strategies.registry import strategy_names
+        return strategy_names()
+
+    def __getitem__(self, index):
+        return self._names()[index]
+
+    def __len__(self):
+        return len(self._names())
+
+    def __contains__(self, name):
+        return name in self._names()
+
+    def __add__(self, other):
+        return self._names() + tuple(other)
+
+    def __radd__(self, other):
+        return tuple(other) + self._names()
+
+    def __repr__(self):
+        return repr(self._names())
+
+
+STRATEGIES = _RegisteredStrategies()
 ESTIMATORS = ('osculating_circle', 'tangential')
 ERROR_POINTS = ('tool', 'platform')
 
@@ -75,6 +106,10 @@ class StrategyConfig:
     cross_coupling_controller: Optional[CrossCouplingGains] = None
     learning: Optional[LearningConfig] = None          # set for ff_ccc_ilc
     base: Optional[str] = None                         # the strategy it builds on
+    # a strategy of the registry beyond Fig. 7 (strategies/): its validated parameters
+    # (the gains file's strategy_parameters.<name> over its declared defaults); the Fig. 7
+    # fields above are then unused (no cross-coupling, no feedforward of Fig. 7's own)
+    parameters: Optional[dict] = None
 
 
 @dataclass(frozen=True)
@@ -86,13 +121,32 @@ class ControllerConfig:
     strategies: dict = field(default_factory=dict)
     head_speed_feedforward_gain: float = 1.0
     friction_velocity: float = 5e-4
+    # {strategy: {parameter: value}} of the file's strategy_parameters: section, validated
+    strategy_parameters: dict = field(default_factory=dict)
 
     def strategy(self, name):
-        if name not in self.strategies:
-            raise ControllerConfigError(self.source, 'strategies',
-                                        'unknown strategy %r (known: %s)'
-                                        % (name, ', '.join(sorted(self.strategies))))
-        return self.strategies[name]
+        """The StrategyConfig of a strategy: a Fig. 7 strategy's gains, or for another
+        registered strategy its validated parameters (`parameters`). ControllerConfigError
+        naming the known strategies when `name` is none of them."""
+        if name in self.strategies:
+            return self.strategies[name]
+        from .strategies.base import StrategyError
+        from .strategies.registry import FIG7_STRATEGIES, strategy_class, validate_parameters
+        if name not in FIG7_STRATEGIES:
+            try:
+                cls = strategy_class(name)
+            except StrategyError as error:
+                raise ControllerConfigError(self.source, 'strategies', str(error))
+            parameters = self.strategy_parameters.get(name)
+            if parameters is None:      # defaults (checked too: a plugin's own table)
+                parameters = validate_parameters(cls, None, self.source,
+                                                 'strategy_parameters.' + name)
+            return StrategyConfig(name=name, cross_coupling=False,
+                                  speed_feedforward_gain=0.0, torque_feedforward=False,
+                                  parameters=parameters)
+        raise ControllerConfigError(self.source, 'strategies',
+                                    'unknown strategy %r (known: %s)'
+                                    % (name, ', '.join(sorted(self.strategies))))
 
 
 def default_gains_file():
@@ -211,6 +265,27 @@ def _learning(r, spec, key):
                                    key + '.friction_velocity', 1e-7, 1.0))
 
 
+def _strategy_parameters(r, section):
+    """The `strategy_parameters:` section: {strategy: its parameters}, each checked
+    against the strategy's declared table (strategies.registry.validate_parameters)."""
+    from .strategies.base import StrategyError
+    from .strategies.registry import FIG7_STRATEGIES, strategy_class, validate_parameters
+    if not isinstance(section, dict):
+        r.fail('strategy_parameters', 'must be a mapping of strategy names, got %s'
+               % type(section).__name__)
+    out = {}
+    for name, values in section.items():
+        key = 'strategy_parameters.%s' % name
+        if name in FIG7_STRATEGIES:
+            r.fail(key, 'the gains of %s are set in strategies: (and ilc:), not here' % name)
+        try:
+            cls = strategy_class(name)
+        except StrategyError as error:
+            r.fail(key, str(error))
+        out[name] = validate_parameters(cls, values, r.source, key)
+    return out
+
+
 def load_controller_config(path=None) -> ControllerConfig:
     """Read and validate a gains file (default: the package's controller_gains.yaml)."""
     path = path or default_gains_file()
@@ -223,8 +298,8 @@ def load_controller_config(path=None) -> ControllerConfig:
     except yaml.YAMLError as error:
         r.fail('', 'not valid YAML: %s' % str(error).replace('\n', ' '))
     r.mapping(data, '', ('format_version', 'estimator', 'error_point', 'strategies'),
-              ('include_head_errors', 'heads', 'friction_velocity', 'ilc')
-              + LEARNING_STRATEGIES)
+              ('include_head_errors', 'heads', 'friction_velocity', 'ilc',
+               'strategy_parameters') + LEARNING_STRATEGIES)
     if data['format_version'] != 1:
         r.fail('format_version', 'must be 1, got %r' % (data['format_version'],))
     strategies = {}
@@ -247,6 +322,7 @@ def load_controller_config(path=None) -> ControllerConfig:
     heads = r.mapping(data.get('heads', {'speed_feedforward_gain': 1.0}), 'heads',
                       ('speed_feedforward_gain',))
     return ControllerConfig(
+        strategy_parameters=_strategy_parameters(r, data.get('strategy_parameters', {})),
         source=str(path),
         estimator=r.choice(data['estimator'], 'estimator', ESTIMATORS),
         error_point=r.choice(data['error_point'], 'error_point', ERROR_POINTS),

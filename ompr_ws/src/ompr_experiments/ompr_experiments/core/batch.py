@@ -155,7 +155,7 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
     states = np.empty((steps + 1, recorded))
     outputs = np.empty((steps, _OUTPUT_SIZE))
     rho = np.empty(steps)
-    packed = getattr(controller, 'fast', False) and controller.learning is None
+    packed = controller.fused      # the compiled Fig. 7 period (step_into), else step()
     command = PlantCommand(position_reference=None)
     if packed:              # the command's vectors: views of the controller's output image
         output = np.empty(_OUTPUT_SIZE)

@@ -181,7 +181,9 @@ class StrategyAnalysis:
 
 
 def _gain_set(config, strategy):
-    strat = config.strategy(strategy)
+    strat = config.strategy(strategy) if isinstance(strategy, str) else strategy
+    if strat.parameters is not None:           # a registry strategy's own parameters
+        return '%s: strategy_parameters.%s' % (config.source, strat.name)
     key = 'strategies.%s' % strat.name
     if strat.cross_coupling:
         key += '.cross_coupling_controller'
@@ -243,7 +245,9 @@ def check_gains(robot_model, config, strategy: str, reference, control_period: f
     ----------
     robot_model : RobotModel
     config : ControllerConfig
-    strategy : str
+    strategy : str or StrategyConfig
+        A Fig. 7 strategy's name, or a StrategyConfig standing for another strategy's
+        loop linearised at zero error (e.g. the variable-gain cross-coupling's).
     reference : JointSamples
         The joint reference with its task reference.
     control_period : float, s
@@ -261,8 +265,8 @@ def check_gains(robot_model, config, strategy: str, reference, control_period: f
         Naming the strategy, the gain set, the sample and the eigenvalue.
     """
     robot = robot or OmprRobot(robot_model)
-    strat = config.strategy(strategy)
-    gain_set = _gain_set(config, strat.name)
+    strat = config.strategy(strategy) if isinstance(strategy, str) else strategy
+    gain_set = _gain_set(config, strat)
     constants, loads = _branch_loads(robot_model, reference, robot)
     for c, load in zip(constants, loads):
         A, _ = continuous_matrices(c, load, c.viscous_friction)
