@@ -474,12 +474,20 @@ class ContourController:
             tracking_error_world=deviation, leg_tracking_error=e_q,
             compensation_world=fields[4], curvature_radius=rho)
 
+    def tool_reference(self):
+        """The tool point's reference (QuinticReference of the task samples: position,
+        velocity, acceleration, world frame), for strategies that look ahead."""
+        if self._extras is None:
+            self._extras = _ReferenceExtras(self)
+        return self._extras.tool
+
     def _sample(self, k, t, q_ref, qdot_ref, qddot_ref, frenet, curvature, rho, j_e,
                 j_e_inv, j_heads, force):
         """The ReferenceSample of period k (one object, its fields set anew each period)."""
         extras = self._extras
         if extras is None:
-            extras = self._extras = _ReferenceExtras(self)
+            self.tool_reference()
+            extras = self._extras
         sample = extras.sample
         sample.k, sample.time, sample.pass_index = int(k), t, extras.pass_index(t)
         sample.joint_position, sample.joint_velocity = q_ref, qdot_ref

@@ -86,6 +86,24 @@ class QuinticReference:
         return out[:m], out[m:2 * m], out[2 * m:]
 
 
+    def evaluate_many(self, times):
+        """evaluate() at many times at once: (position, velocity, acceleration), each
+        (n, m), with the same clamping at both ends."""
+        times = np.asarray(times, dtype=float)
+        x = (times - self.t0) / self.h
+        i = np.clip(x.astype(int), 0, self.segments - 1)
+        s = x - i
+        powers = s[:, None] ** np.arange(6)[None, :]
+        out = np.einsum('nj,njk->nk', powers, self._coefficients[i])
+        m = self._m
+        p, v, a = out[:, :m], out[:, m:2 * m], out[:, 2 * m:]
+        before, after = x < 0.0, x > self.segments
+        p[before], p[after] = self.start_position, self.end_position
+        v[before | after] = 0.0
+        a[before | after] = 0.0
+        return p, v, a
+
+
 class LinearReference:
     """Linear interpolation of per-sample arrays of any trailing shape (frames, Jacobians,
     feedforward forces), clamped to the end samples like QuinticReference."""

@@ -31,6 +31,7 @@ from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
 from ompr_contour_ctrl.core.controller import ContourController
 from ompr_contour_ctrl.core.controller_config import (STRATEGIES, ControllerConfigError,
                                                       load_controller_config)
+from ompr_contour_ctrl.core.strategies import StrategyFault
 
 FAULTS = FAULT_QOS
 # Every parameter the node declares (prepare_run checks parameter files against it before
@@ -211,7 +212,13 @@ class ContourControllerNode(Node):
         else:
             q = np.array([msg.position[i] for i in self.index])
             qdot = np.array([msg.velocity[i] for i in self.index])
-        self.publish_output(msg, self.controller.step(k, q, qdot))
+        try:
+            out = self.controller.step(k, q, qdot)
+        except StrategyFault as fault:       # the strategy raised or gave NaN: contained
+            self.raise_fault('strategy_error', '%s: holding' % fault, k)
+            self.publish_hold(msg, k)
+            return
+        self.publish_output(msg, out)
 
     def publish_output(self, state, out):
         # the command first, filled and sent before the contour error is even written:

@@ -37,6 +37,27 @@ BUILTIN_STRATEGIES = {
 FIG7_STRATEGIES = ('pid', 'ccc', 'ff_ccc', 'ff_ccc_ilc')
 
 
+# name -> class registered at run time (register(): tests, notebooks, a user's script)
+_REGISTERED = {}
+
+
+def register(name, cls):
+    """Register a Strategy subclass under `name` in this process (beside the entry
+    points; for a script or a test: an installed package uses the entry point group)."""
+    if name in BUILTIN_STRATEGIES:
+        raise StrategyError('strategy %r: the name is a built-in' % name)
+    if not (isinstance(cls, type) and issubclass(cls, Strategy)):
+        raise StrategyError('strategy %r: %r is not a Strategy subclass' % (name, cls))
+    _REGISTERED[name] = cls
+    strategy_class.cache_clear()
+
+
+def unregister(name):
+    """Forget a strategy register() added."""
+    _REGISTERED.pop(name, None)
+    strategy_class.cache_clear()
+
+
 @functools.lru_cache(maxsize=None)
 def _entry_points():
     """{name: EntryPoint} of the installed packages' strategies (scanned once a process;
@@ -56,7 +77,8 @@ def refresh():
 def strategy_names():
     """Every registered strategy name: the package's in BUILTIN_STRATEGIES order, then
     the entry points' sorted (a plugin cannot shadow a built-in name)."""
-    plugins = sorted(n for n in _entry_points() if n not in BUILTIN_STRATEGIES)
+    plugins = sorted(n for n in set(_entry_points()) | set(_REGISTERED)
+                     if n not in BUILTIN_STRATEGIES)
     return tuple(BUILTIN_STRATEGIES) + tuple(plugins)
 
 
@@ -64,6 +86,8 @@ def strategy_origin(name):
     """Where a strategy comes from: 'ompr_contour_ctrl' or the distribution's name."""
     if name in BUILTIN_STRATEGIES:
         return 'ompr_contour_ctrl'
+    if name in _REGISTERED:
+        return _REGISTERED[name].__module__
     ep = _entry_points().get(name)
     dist = getattr(ep, 'dist', None)
     return dist.metadata['Name'] if dist is not None else (ep.value if ep else '?')
@@ -76,6 +100,8 @@ def strategy_class(name):
     if name in BUILTIN_STRATEGIES:
         module, _, attr = BUILTIN_STRATEGIES[name].partition(':')
         cls = getattr(importlib.import_module(module), attr)
+    elif name in _REGISTERED:
+        cls = _REGISTERED[name]
     else:
         ep = _entry_points().get(name)
         if ep is None:
