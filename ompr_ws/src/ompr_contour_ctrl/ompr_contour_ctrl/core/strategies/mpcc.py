@@ -44,8 +44,8 @@ class ModelPredictiveContouring(Strategy):
                 'Liniger, Domahidi, Morari: Optimization-based autonomous racing of 1:43 '
                 'scale RC cars. Optim. Control Appl. Methods 36(5), 2015')
     parameters = (
-        Parameter('horizon', 20, 'prediction stages N', 'stages', 'int', 2, 200),
-        Parameter('prediction_step', 2, 'control periods per prediction stage', 'periods',
+        Parameter('horizon', 10, 'prediction stages N', 'stages', 'int', 2, 200),
+        Parameter('prediction_step', 4, 'control periods per prediction stage', 'periods',
                   'int', 1, 100),
         Parameter('lag_weight', 0.1, 'q_l: the lag error\'s weight (the contouring '
                   'error\'s is 1 per um^2)', '1/um^2', minimum=0.0, maximum=1e6),
@@ -89,12 +89,33 @@ class ModelPredictiveContouring(Strategy):
             {'eps_abs': p['tolerance'], 'eps_rel': p['tolerance'], 'polishing': True,
              'max_iter': p['max_iterations'], 'check_termination': 5})
         self.a1, self.b1, self.decay = stage_coefficients(self.stage, self.tau)
-        controller = context.tables
-        self._tool = controller.tool_reference()
-        self._frames = controller.samples
-        self._offsets = np.arange(p['horizon'] + 1) * self.stage
+        self._tables(context.tables)
         self.solve_times = []
         self.reset()
+
+    def _tables(self, controller):
+        """The reference on the control grid t_j = j T, j = 0 .. J (the stages of every
+        period's horizon lie on it): tool position, velocity, acceleration, the unit
+        tangents, the weight matrices' t t^T and the model's affine terms c_j of the stage
+        from t_j to t_j + stage (QP units)."""
+        m, N = self.parameters['prediction_step'], self.parameters['horizon']
+        reference = self.context.reference
+        steps = int(np.ceil((reference.time[-1] - reference.time[0]) / self.control_period))
+        J = max(steps, 0) + (N + 1) * m + 1
+        times = reference.time[0] + np.arange(J) * self.control_period
+        self._tool = controller.tool_reference()
+        p, v, a = self._tool.evaluate_many(times)
+        u_ref = v + self.tau * a
+        self._v, self._a = v, a
+        c = np.zeros((J, NX))
+        c[:J - m, :3] = (p[:-m] + self.a1 * v[:-m] + self.b1 * u_ref[:-m] - p[m:]) / LENGTH
+        c[:J - m, 3:6] = (self.decay * v[:-m] + (1.0 - self.decay) * u_ref[:-m]
+                          - v[m:]) / SPEED
+        self._c = c
+        self._tangent = _tangents(controller.samples, times)
+        self._t0 = float(reference.time[0])
+        self._stride = m
+        self._stages = np.arange(N + 1) * m
 
     def reset(self):
         self.theta = 0.0                      # s: progress - planned time, at this period
@@ -148,20 +169,16 @@ class ModelPredictiveContouring(Strategy):
 
     # -- per period -------------------------------------------------------------------
     def _update_qp(self, t, x0):
-        """The QP's data at period time t from the reference over the horizon."""
-        times = t + self._offsets
-        p, v, a = self._tool.evaluate_many(times)
-        u_ref = v + self.tau * a
-        c = np.zeros((self.qp.N, NX))
-        c[:, :3] = (p[:-1] + self.a1 * v[:-1] + self.b1 * u_ref[:-1] - p[1:]) / LENGTH
-        c[:, 3:6] = (self.decay * v[:-1] + (1.0 - self.decay) * u_ref[:-1] - v[1:]) / SPEED
+        """The QP's data at period time t from the reference tables over the horizon."""
+        j = int(round((t - self._t0) / self.control_period))
+        rows = np.clip(j + self._stages, 0, self._c.shape[0] - 1)
+        v, a = self._v[rows[1:]], self._a[rows[1:]]
         theta_bar = np.zeros(self.qp.N) if self.plan_theta is None else self.plan_theta
-        dtheta = theta_bar * PROGRESS                              # s
-        g = v[1:] + a[1:] * dtheta[:, None]                        # dP/dtheta at theta_bar
-        r = -0.5 * a[1:] * dtheta[:, None] ** 2                    # P(theta_bar) - p_ref - g dtheta
-        tangent = _tangents(self._frames, times[1:])
-        self.qp.update(x0, tangent, g * (PROGRESS / LENGTH), r / LENGTH, c)
-        return a[0]
+        dtheta = (theta_bar * PROGRESS)[:, None]                   # s
+        g = v + a * dtheta                                         # dP/dtheta at theta_bar
+        r = -0.5 * a * dtheta ** 2                                 # P(theta_bar) - p_ref - g dtheta
+        self.qp.update(x0, self._tangent[rows[1:]], g * (PROGRESS / LENGTH), r / LENGTH,
+                       self._c[rows[:-1]])
 
     def step(self, sample, measured, command):
         t = sample.time
@@ -175,12 +192,10 @@ class ModelPredictiveContouring(Strategy):
                                  velocity_error / SPEED, [self.theta / PROGRESS]])
             self._update_qp(t, x0)
             started = time.perf_counter()
-            result = self.qp.solve()
+            z, status, iterations = self.qp.solve()
             self.solve_times.append(time.perf_counter() - started)
-            if result.info.status_val not in (1, 2):        # solved, solved inaccurately
-                raise RuntimeError('OSQP: %s after %d iterations' % (result.info.status,
-                                                                      result.info.iter))
-            z = result.x
+            if status not in (1, 2):                        # solved, solved inaccurately
+                raise RuntimeError('OSQP status %d after %d iterations' % (status, iterations))
             u0 = self.qp.u_index(0, 0)
             self.held = (z[u0:u0 + 3] * SPEED, float(z[u0 + 3]) * RATE)
             thetas = z[6:(self.qp.N + 1) * NX:NX]                  # stages 0..N
@@ -191,7 +206,8 @@ class ModelPredictiveContouring(Strategy):
         du, dw = self.held
         self.since_solve += 1
         self.theta += self.control_period * dw
-        _, _, a_now = self._tool.evaluate(t)
+        a_now = self._a[min(max(int(round((t - self._t0) / self.control_period)), 0),
+                            self._a.shape[0] - 1)]
         command.compensation[:3] = -measured.leg_tracking_error   # position loops neutral
         command.velocity_feedforward[:3] = sample.joint_velocity[:3] + \
             j_e @ (self.tau * a_now + du)

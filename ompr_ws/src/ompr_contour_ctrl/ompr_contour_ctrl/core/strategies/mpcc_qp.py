@@ -199,16 +199,26 @@ class ContouringQp:
 
     def solve(self):
         """OSQP on the current data, warm-started from the previous solution (the solver
-        keeps its factorisation's pattern; P's values are updated in place). Returns the
-        OSQP result (x, y, info)."""
+        keeps its factorisation's pattern; P's values are updated in place).
+
+        Returns (x, status_val, iterations): the solution (QP units), OSQP's status
+        (1 solved, 2 solved inaccurately) and its iteration count. The per-period calls
+        go to the extension's solver object (osqp.OSQP._solver: update_data_vec,
+        update_data_mat, solve), which the Python wrapper's update() and solve() call
+        too, without the wrapper's result objects (~100 us a period)."""
         import osqp
         if self.solver is None:
             self.solver = osqp.OSQP()
             self.solver.setup(self.P(), self.q, self.A, self.l, self.u, verbose=False,
                               warm_starting=True, **self.settings)
         else:
-            self.solver.update(Px=self.P_data, q=self.q, l=self.l, u=self.u)
-        return self.solver.solve(raise_error=False)
+            ext = self.solver._solver
+            ext.update_data_vec(q=self.q, l=self.l, u=self.u)
+            ext.update_data_mat(P_x=self.P_data, P_i=None, A_x=None, A_i=None)
+        ext = self.solver._solver
+        ext.solve()
+        info = ext.info
+        return ext.solution.x, info.status_val, info.iter
 
     def dense_solution(self):
         """The equality-constrained QP solved by a dense KKT system (numpy), ignoring the
