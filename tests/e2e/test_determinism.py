@@ -6,7 +6,7 @@ random load disturbance switched on, so the seed matters. So does the graph with
 plant and the controller composed in one process (--compose). Also: the batch CLI writes
 a bag that bag_tool reads like the graph's, with the same report.
 
-The ten graph runs are independent: a module fixture starts them all in the background,
+The fourteen graph runs are independent: a module fixture starts them all in the background,
 two at a time in two ROS domains (support.DomainPool), as soon as the module's first test
 runs; each case waits for its own run only, and the batch tests run meanwhile."""
 
@@ -153,6 +153,19 @@ def test_graph_and_batch_give_the_same_tool_trajectory(path, strategy, params_fi
                                                        graph_runs, tmp_path):
     bag, result = graph_runs[path, strategy, False].result(timeout=600)
     assert_graph_equals_batch(path, strategy, params_files, bag, result, tmp_path)
+
+
+# the baselines of the strategy interface and the example package's strategy (found by
+# name through its entry point) on the arc: graph = batch too (docs/strategies.md)
+@pytest.mark.parametrize('strategy', ['vgcc', 'ecc', 'mpcc', 'example_pd'])
+@pytest.mark.parametrize('path', ['arc'])
+def test_interface_strategies_graph_and_batch_give_the_same_tool_trajectory(
+        path, strategy, params_files, graph_runs, tmp_path):
+    bag, result = graph_runs[path, strategy, False].result(timeout=600)
+    assert_graph_equals_batch(path, strategy, params_files, bag, result, tmp_path)
+    from ompr_experiments.bag_reader import read_run
+    graph = read_run(str(bag))
+    assert np.abs(graph.compensation).max() > 0.0          # the strategy's own command
 
 
 @pytest.mark.parametrize('compose', [True])

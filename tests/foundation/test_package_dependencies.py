@@ -24,7 +24,7 @@ PYTHON_PACKAGES = ('ompr_kinematics', 'ompr_contour_ctrl', 'ompr_sim_plant',
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'lz4': 'python3-lz4'}
 # Python libraries without a rosdep key: import name -> the requirement pinned instead
-PIP_ONLY = {'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support'}
+PIP_ONLY = {'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support', 'osqp': 'osqp'}
 PIN_FILES = ('requirements/python.txt', 'requirements/python-apt-jazzy.txt')
 
 

@@ -296,7 +296,7 @@ class ContourController:
     def fused(self):
         """Whether step_into runs (the compiled Fig. 7 period, no learning)."""
         return self.fast and self.learning is None and \
-            type(self.implementation).period is PaperStrategy.period
+            type(self.implementation).run_period is PaperStrategy.run_period
 
     # -- offline part, vectorised over the reference samples ---------------------------
     def _precompute(self, ref, force=True):
@@ -387,9 +387,9 @@ class ContourController:
 
     def step(self, k, q_measured, qdot_measured):
         """Control period k (t = k T): measured joint state in, command + contour error out
-        (the strategy's period: Strategy.period). A strategy that raises or gives a
+        (the strategy's Strategy.run_period). A strategy that raises or gives a
         non-finite command raises StrategyFault naming it and the step."""
-        return self.implementation.period(self, k, q_measured, qdot_measured)
+        return self.implementation.run_period(self, k, q_measured, qdot_measured)
 
     def step_into(self, k, q_measured, out):
         """step() on the compiled kernel without a ControlOutput (the batch loop): its

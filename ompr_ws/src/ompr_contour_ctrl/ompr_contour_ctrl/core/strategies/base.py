@@ -214,7 +214,7 @@ class Strategy:
         (the controller reports a StrategyFault naming the strategy and the step)."""
         raise NotImplementedError('%s.step' % type(self).__name__)
 
-    def period(self, controller, k, q_measured, qdot_measured):
+    def run_period(self, controller, k, q_measured, qdot_measured):
         """The whole control period k -> ControlOutput. The default is the controller's
         generic period (sample, estimate, step(), finiteness check); a strategy overrides
         it only to fuse the controller's part with its own (the built-ins' compiled

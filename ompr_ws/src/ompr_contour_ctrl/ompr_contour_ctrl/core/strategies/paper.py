@@ -68,7 +68,7 @@ class PaperStrategy(Strategy):
         if self.config.torque_feedforward:
             command.torque_feedforward[:3] = sample.dynamic_force      # eq. (25)
 
-    def period(self, controller, k, q_measured, qdot_measured):
+    def run_period(self, controller, k, q_measured, qdot_measured):
         """The compiled kernel when the controller is fast and q is a plain (5,) array,
         else the interface's generic period around step()."""
         if controller.fast:
@@ -99,19 +99,19 @@ class LearningStrategy(PaperStrategy):
                                       self.context.reference, self.context.period,
                                       robot=self.context.robot)
 
-    def period(self, controller, k, q_measured, qdot_measured):
+    def run_period(self, controller, k, q_measured, qdot_measured):
         """The feedback period on the learned reference (it is handed q - u, u = J_e delta
         on the legs), then u and K_sv du/dt added to the command and the outputs made
         relative to the desired reference again (ilc.py)."""
         learning = self.learning
         row = learning.row(k)
         if row is None:
-            out = PaperStrategy.period(self, controller, k, q_measured, qdot_measured)
+            out = PaperStrategy.run_period(self, controller, k, q_measured, qdot_measured)
             learning.record(k, -out.tracking_error_world)
             return out
         u = row[0:5]
         q = np.asarray(q_measured, dtype=float)
-        out = PaperStrategy.period(self, controller, k, q - u, qdot_measured)
+        out = PaperStrategy.run_period(self, controller, k, q - u, qdot_measured)
         deviation = out.tracking_error_world + row[10:13]   # A - D against the desired D
         learning.record(k, -deviation)
         out.position_reference = out.position_reference + u

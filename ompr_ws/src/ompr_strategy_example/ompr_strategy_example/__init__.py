@@ -1,0 +1,1 @@
+"""An example contour control strategy (README.md): `example_pd`."""
