@@ -22,6 +22,9 @@ Every figure is measured in this run, next to its reference:
   recorder_rss_mb         the recorder node's RSS at the start (after --rss-warmup s) and at
                           the end of a graph run of --rss-sim s simulated (default 600 s =
                           10 minutes), sampled every second (graph, not batch)
+  controller_step_us (per strategy), mpcc_solve_us, mpcc_sustainable_hz, mpcc_realtime
+                          bench_strategies.py: every registered strategy's compute time per
+                          period, and the MPCC in the real-time graph at 1 kHz
   realtime_soak           1 kHz real-time mode for --soak s (default 60): deadline misses
                           (late + missing commands, overruns, stale holds) and the command
                           latency p50 / p99 / max from the plant's summary
@@ -152,6 +155,21 @@ def hotpath(repeat):
             print(json.dumps(figure), flush=True)
 
 
+def strategies(quick):
+    """bench_strategies.py's figures (every strategy's controller_step_us, the MPCC in
+    real-time mode), passed through."""
+    options = ['--steps', '1000', '--realtime-s', '5'] if quick else []
+    out = subprocess.run([sys.executable, os.path.join(HERE, 'bench_strategies.py')]
+                         + options, capture_output=True, text=True, timeout=1800, check=True)
+    for line in out.stdout.splitlines():
+        try:
+            figure = json.loads(line)
+        except ValueError:
+            continue
+        figure['source'] = 'bench_strategies.py'
+        print(json.dumps(figure), flush=True)
+
+
 def _find_node(root_pid, node):
     import psutil
     try:
@@ -241,7 +259,8 @@ def realtime_soak(work, seconds):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true')
-    parser.add_argument('--skip', default='', help='comma separated: lockstep, hotpath, rss, '
+    parser.add_argument('--skip', default='', help='comma separated: lockstep, hotpath, '
+                        'strategies, rss, '
                         'soak')
     parser.add_argument('--lockstep-s', type=float, default=10.5)
     parser.add_argument('--pingpong-s', type=float, default=5.0)
@@ -272,6 +291,8 @@ def main(argv=None):
             lockstep(work, args.lockstep_s, args.pingpong_s, args.rounds)
         if 'hotpath' not in skip:
             hotpath(args.repeat)
+        if 'strategies' not in skip:
+            strategies(args.quick)
         if 'soak' not in skip:
             realtime_soak(work, args.soak)
         if 'rss' not in skip:

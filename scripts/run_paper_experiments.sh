@@ -3,7 +3,7 @@
 # through the node graph with scripts/run_experiment.sh and recorded as an MCAP bag.
 #
 #   scripts/run_paper_experiments.sh [--out DIR] [--quick] [--rate HZ] [--seed N] [--domain ID]
-#                                    [--compose]
+#                                    [--compose] [--strategies all|NAME,NAME...]
 #
 # Writes DIR/bags/<path>_<strategy>/ (one bag per run), DIR/results.json,
 # DIR/results.md (our figures beside the paper's) and DIR/figures/ (contour error per
@@ -15,10 +15,13 @@
 # env.sh's shared default 77), so another graph on the machine cannot cross-talk with them;
 # --domain ID chooses one. --compose: every run with the plant and the controller in one
 # process (run_experiment.sh --compose: the same bags and results, faster).
+# --strategies: the strategies of the matrix (default: the paper's three, as in
+# paper_experiments.yaml); `all` is every registered strategy (docs/strategies.md) but the
+# learning one, which needs more than one pass.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN= COMPOSE=()
+OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN= COMPOSE=() STRATEGIES=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --out) OUT="${2:?}"; shift 2 ;;
@@ -27,7 +30,8 @@ while [[ $# -gt 0 ]]; do
     --seed) SEED="${2:?}"; shift 2 ;;
     --domain) DOMAIN="${2:?}"; shift 2 ;;
     --compose) COMPOSE=(--compose); shift ;;
-    -h|--help) sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --strategies) STRATEGIES=(--strategies "${2:?}"); shift 2 ;;
+    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_paper_experiments: error: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -62,8 +66,9 @@ fi
 CONFIG="$(python -c 'from ompr_experiments.paper import default_config_file as f; print(f())')"
 QUICK_FLAG=(); [[ $QUICK == 1 ]] && QUICK_FLAG=(--quick)
 # One parameter file per path (the planner's overrides of the matrix), and the run list.
-mapfile -t RUNS < <(python -m ompr_experiments.paper plan --config "$CONFIG" \
-                     --params-dir "$OUT/params" "${QUICK_FLAG[@]}")
+PLAN="$(python -m ompr_experiments.paper plan --config "$CONFIG" \
+         --params-dir "$OUT/params" "${QUICK_FLAG[@]}" "${STRATEGIES[@]}")" || exit 2
+mapfile -t RUNS <<<"$PLAN"
 
 started=$SECONDS
 n=0

@@ -25,8 +25,28 @@ def default_config_file():
                                    pathlib.Path(__file__).resolve().parents[1]))
 
 
-def write_plan(config, params_dir, quick=False):
-    """Write one parameter file per path; return [(path, strategy, params file)]."""
+def plan_strategies(spec, config):
+    """The strategies of a run plan: None (the matrix's own), 'all' (every registered
+    strategy but the learning one, which needs passes) or 'a,b,c' (each must be
+    registered; ValueError naming the unknown one)."""
+    from ompr_contour_ctrl.core.strategies import strategy_names
+    if spec is None:
+        return list(config['strategies'])
+    known = strategy_names()
+    if spec == 'all':
+        return [s for s in known if s != 'ff_ccc_ilc']
+    names = [s for s in spec.split(',') if s]
+    for name in names:
+        if name not in known:
+            raise ValueError('--strategies: unknown strategy %r (known: %s)'
+                             % (name, ', '.join(known)))
+    return names
+
+
+def write_plan(config, params_dir, quick=False, strategies=None):
+    """Write one parameter file per path; return [(path, strategy, params file)] for the
+    matrix's strategies or `strategies` (a list)."""
+    strategies = list(config['strategies']) if strategies is None else strategies
     os.makedirs(params_dir, exist_ok=True)
     runs = []
     for path, spec in config['paths'].items():
@@ -38,7 +58,7 @@ def write_plan(config, params_dir, quick=False):
         with open(params_file, 'w', encoding='utf-8') as stream:
             yaml.safe_dump({'trajectory_planner': {'ros__parameters': planner}}, stream,
                            sort_keys=False)
-        runs.extend((path, strategy, params_file) for strategy in config['strategies'])
+        runs.extend((path, strategy, params_file) for strategy in strategies)
     return runs
 
 
@@ -49,13 +69,17 @@ def main(argv=None):
     plan.add_argument('--config', default=None)
     plan.add_argument('--params-dir', required=True)
     plan.add_argument('--quick', action='store_true')
+    plan.add_argument('--strategies', help="'all' or a comma-separated list (default: the "
+                      "matrix's)")
     args = parser.parse_args(argv)
     try:
         config = load_paper_config(args.config or default_config_file())
-    except PaperConfigError as error:
+        strategies = plan_strategies(args.strategies, config)
+    except (PaperConfigError, ValueError) as error:
         print('paper: error: %s' % error, file=sys.stderr)
         return 2
-    for path, strategy, params_file in write_plan(config, args.params_dir, args.quick):
+    for path, strategy, params_file in write_plan(config, args.params_dir, args.quick,
+                                                  strategies):
         print(path, strategy, params_file)
     return 0
 
