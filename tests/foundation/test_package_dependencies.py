@@ -19,7 +19,7 @@ import pytest
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SRC = REPO / 'ompr_ws' / 'src'
 PYTHON_PACKAGES = ('ompr_kinematics', 'ompr_contour_ctrl', 'ompr_sim_plant',
-                   'ompr_experiments')
+                   'ompr_experiments', 'ompr_strategy_example')
 # Python libraries: import name -> rosdep key in package.xml
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'lz4': 'python3-lz4'}
@@ -108,7 +108,7 @@ def test_ompr_packages_depend_one_way():
         assert ready, 'dependency cycle among %s' % sorted(set(graph) - set(order))
         order.extend(ready)
     assert order[:2] == ['ompr_msgs', 'ompr_kinematics']
-    assert order[-1] == 'ompr_experiments'
+    assert set(order[-2:]) == {'ompr_experiments', 'ompr_strategy_example'}   # the leaves
     assert 'ompr_sim_plant' not in graph['ompr_contour_ctrl']
     assert 'ompr_contour_ctrl' not in graph['ompr_sim_plant']
 
