@@ -281,6 +281,9 @@ class ContourController:
         self.fast = HAVE_JIT if fast is None else bool(fast)
         if self.fast:
             self._setup_fast()
+        self._cross_coupling = self.cross_coupling     # the strategy's G_c (fixed object)
+        self._fused = self.fast and self.learning is None and \
+            type(self.implementation).run_period is PaperStrategy.run_period
 
     @property
     def cross_coupling(self):
@@ -295,8 +298,7 @@ class ContourController:
     @property
     def fused(self):
         """Whether step_into runs (the compiled Fig. 7 period, no learning)."""
-        return self.fast and self.learning is None and \
-            type(self.implementation).run_period is PaperStrategy.run_period
+        return self._fused
 
     # -- offline part, vectorised over the reference samples ---------------------------
     def _precompute(self, ref, force=True):
@@ -397,7 +399,7 @@ class ContourController:
         curvature radius (m) is returned. Needs `fast` and no learning (else TypeError);
         q_measured: the measured positions, float64 C array whose first 5 values are used
         (m / rad)."""
-        if not self.fused:
+        if not self._fused:
             raise TypeError('step_into needs the compiled step of a Fig. 7 strategy and no '
                             'learning')
         if out.shape[0] < _OUT_SIZE or q_measured.shape[0] < 5:
@@ -407,7 +409,7 @@ class ContourController:
 
     def _kernel_step(self, k, q, buf):
         """The compiled step of period k into buf (OUTPUT_IMAGE layout); returns rho (m)."""
-        cc = self.cross_coupling
+        cc = self._cross_coupling
         if cc is not None:
             first = cc.previous_error is None
             if first:
