@@ -31,6 +31,7 @@ from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
 from ompr_contour_ctrl.core.controller import ContourController
 from ompr_contour_ctrl.core.controller_config import (STRATEGIES, ControllerConfigError,
                                                       load_controller_config)
+from ompr_contour_ctrl.core.strategies import StrategyFault
 
 FAULTS = FAULT_QOS
 NODE_NAME = 'contour_controller'
@@ -44,9 +45,11 @@ STRATEGY_DESCRIPTIONS = {
                   'reference (docs/ilc.md)',
 }
 PARAMETERS = ParameterTable(NODE_NAME, [
-    Param('strategy', 'ff_ccc', 'Control strategy: %s' % '; '.join(
-        '%s: %s' % (name, STRATEGY_DESCRIPTIONS[name]) for name in STRATEGIES),
-        choices=STRATEGIES),
+    Param('strategy', 'ff_ccc', 'Control strategy, any registered one (docs/strategies.md; '
+          '`catalog strategies` lists them): %s; the literature\'s baselines vgcc, ecc, mpcc; '
+          'and those other packages register' % '; '.join(
+              '%s: %s' % item for item in STRATEGY_DESCRIPTIONS.items()),
+          choices=STRATEGIES),
     Param('robot_file', '', 'Robot description YAML (empty: the package default)'),
     Param('gains_file', '', 'Controller gains YAML (empty: the package default)'),
     Param('control_rate', 1000.0, "Control rate; must equal the plant's", unit='Hz',
@@ -212,7 +215,13 @@ class ContourControllerNode(Node):
         else:
             q = np.array([msg.position[i] for i in self.index])
             qdot = np.array([msg.velocity[i] for i in self.index])
-        self.publish_output(msg, self.controller.step(k, q, qdot))
+        try:
+            out = self.controller.step(k, q, qdot)
+        except StrategyFault as fault:       # the strategy raised or gave NaN: contained
+            self.raise_fault('strategy_error', '%s: holding' % fault, k)
+            self.publish_hold(msg, k)
+            return
+        self.publish_output(msg, out)
 
     def publish_output(self, state, out):
         # the command first, filled and sent before the contour error is even written:

@@ -130,8 +130,12 @@ def strategies_text():
     lines = ['Strategies (--strategy NAME; gains in ompr_contour_ctrl config/'
              'controller_gains.yaml):']
     width = max(len(name) for name in STRATEGIES)
+    from ompr_contour_ctrl.core.strategies.registry import strategy_class, strategy_origin
     for name in STRATEGIES:
-        lines.append('  %-*s  %s' % (width, name, STRATEGY_DESCRIPTIONS[name]))
+        text = STRATEGY_DESCRIPTIONS.get(name) or strategy_class(name).summary
+        origin = strategy_origin(name)
+        lines.append('  %-*s  %s%s' % (width, name, text, '' if origin == 'ompr_contour_ctrl'
+                                       else ' (from %s)' % origin))
     return '\n'.join(lines)
 
 
