@@ -75,7 +75,7 @@ def test_a_bad_spec_is_refused_naming_file_key_and_reason(tmp_path, changes, key
      'cell 0', 'strategies.ff_ccc.cross_coupling_controller.kpp: unknown key'),
     # a plant option the batch loop refuses
     ({'fixed': {'path': 'arc'}, 'axes': [{'grid': {'servo_plant.mass_scale': [1.0, -1.0]}}]},
-     'cell 1', 'mass_scale must be positive'),
+     'cell 1', 'servo_plant.mass_scale: -1.0 is out of range'),
     ({'fixed': {'path': 'arc', 'strategy': 'lqr'}}, 'cell 0', 'unknown strategy'),
     ({'fixed': {'duration': 1.0}}, 'fixed.path', 'every cell needs a path'),
     ({'fixed': {'path': 'line', 'trajectory_planner.arc.sweep': 1.0}},
