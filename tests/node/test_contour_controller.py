@@ -141,9 +141,14 @@ def test_bad_joint_state_faults_and_holds(graph, spin_until, case):
     fault = graph.faults[0]
     assert fault.code == 'bad_joint_state' and fault.severity == Fault.SEVERITY_HOLD
     assert fault.step_index == 10
-    expected = {'nan_position': 'position nan for ups2', 'inf_velocity': 'velocity inf for head_phi',
-                'wrong_names': 'misses axis ups3', 'missing_axis': 'misses axis head_phi'}[case]
-    assert expected in fault.message
+    # the message names the topic, the field, the value and the rule
+    expected = {'nan_position': '/joint_states: position[1] (ups2) = nan: must be finite',
+                'inf_velocity': '/joint_states: velocity[4] (head_phi) = inf: must be finite',
+                'wrong_names': "/joint_states: name = ['ups1', 'ups2', 'ups_three', 'head_psi', "
+                               "'head_phi']: must be the 5 axes ups1, ups2, ups3, head_psi, "
+                               "head_phi, each once (it misses axis ups3)",
+                'missing_axis': 'misses axis head_phi'}[case]
+    assert expected in fault.message, fault.message
     hold = graph.commands[1]
     assert hold.mode == ServoCommand.MODE_HOLD and hold.step_index == 10
     assert not np.any(hold.position_reference) and not np.any(hold.torque_feedforward)

@@ -81,8 +81,11 @@ class Peer:
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * PERIOD_NS, NS)
         msg.header.frame_id = 'world'
         msg.step_index = k
+        msg.estimator = 'osculating_circle'
         msg.error_world = [float(v) for v in data.error_world[k]]
+        msg.error_frenet = [0.0, float(data.error_magnitude[k]), 0.0]   # |eps| = magnitude
         msg.magnitude = float(data.error_magnitude[k])
+        msg.curvature_radius = float('inf')
         published = self.node.published
         pending = self.node._pending
         self.error_pub.publish(msg)

@@ -7,13 +7,21 @@ Subscribes /ompr/joint_reference (latched) and /joint_states; answers every join
 of step k with one ompr_msgs/ServoCommand (step_index k) on /ompr/servo_command and one
 ompr_msgs/ContourError on /ompr/contour_error (the lock-step protocol of
 docs/architecture.md; against a real-time plant the same answers are simply the latest
-command). A joint state with NaN/Inf, wrong names or a missing axis, or bytes that are no
-JointState at all, is rejected: the controller latches a fault (/ompr/fault), logs it and
-from then on answers with MODE_HOLD commands only; it never sends a command computed from
-bad data.
+command).
+
+Inputs (docs/architecture.md, "Validation of the inputs"): both topics are taken from one
+writer each, the graph's own (ompr_kinematics.writer_guard: the writer of the first
+accepted message, known by its publisher GID); another writer's messages are dropped and
+counted and the writer is reported once (log, Fault foreign_writer, /diagnostics), and
+with foreign_writers: fault the controller holds. Every field is checked
+(ompr_kinematics.core.message_checks). A bad joint state or joint reference of the
+graph's own writer (NaN/Inf, wrong names or sizes, a stamp off the period, a position
+beyond the stroke, bytes that are no message at all) latches a fault (/ompr/fault): from
+then on the controller answers with MODE_HOLD commands only; it never sends a command
+computed from bad data. A changed joint reference once one is held is refused
+(reference_changed), the held one kept.
 """
 
-import math
 import sys
 
 import numpy as np
@@ -22,13 +30,17 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from ompr_kinematics.conversions import msg_to_joint_samples
-from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_joint_reference,
+                                                 check_joint_state, check_stamp)
+from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
 from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM, check_parameters, run_node
 from ompr_kinematics.wire import STAMP_FIELDS, CdrError, JointStateReader, MessageImage
+from ompr_kinematics.writer_guard import POLICIES, GuardedInput
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
 
 from ompr_contour_ctrl.core.controller import ContourController
+from ompr_contour_ctrl.core.trajectories import PATH_TYPES
 from ompr_contour_ctrl.core.controller_config import (STRATEGIES, ControllerConfigError,
                                                       load_controller_config)
 
@@ -53,9 +65,13 @@ PARAMETERS = ParameterTable(NODE_NAME, [
           range=(10.0, 20000.0)),
     Param('wait_for_recorder', False, 'Answer the first joint state only once a recorder '
           'subscribes to both output topics (so the bag holds every command)'),
+    Param('foreign_writers', 'reject', 'A second publisher on /joint_states or '
+          "/ompr/joint_reference: 'reject' (drop and count its messages, warn once) or "
+          "'fault' (the same, and hold)", choices=POLICIES),
 ])
 PARAMETER_NAMES = PARAMETERS.names
-_AXIS_LIST = list(AXIS_NAMES)
+JOINT_STATES = '/joint_states'
+JOINT_REFERENCE = '/ompr/joint_reference'
 _STAMP_FIELDS = dict(STAMP_FIELDS, step_index=('step_index', 'u8', 1))
 _COMMAND_FIELDS = ('position_reference', 'compensation', 'velocity_feedforward',
                    'torque_feedforward')
@@ -100,84 +116,120 @@ class ContourControllerNode(Node):
         self.error_image = MessageImage(error, serialize_message, dict(
             _STAMP_FIELDS, **{name: (name, 'f8', n) for name, n in _ERROR_FIELDS.items()}))
         self.read_joint_state = JointStateReader()
-        self.index = None   # positions of AXIS_NAMES in the incoming joint states
+        self.bounds = Bounds.from_model(self.model)
+        self.reference_data = None      # CDR bytes of the joint reference held
 
         self.command_pub = self.create_publisher(ServoCommand, '/ompr/servo_command', STREAM)
         self.error_pub = self.create_publisher(ContourError, '/ompr/contour_error', STREAM)
         self.fault_pub = self.create_publisher(Fault, '/ompr/fault', FAULTS)
-        self.create_subscription(JointReference, '/ompr/joint_reference', self.on_reference,
-                                 LATCHED)
-        self.create_subscription(JointState, '/joint_states', self.on_raw_joint_state, STREAM,
-                                 raw=True)
+        self.inputs = None
         check_parameters(self)
+        self.inputs = GuardedInput(self, values['foreign_writers'], self.on_foreign_writer)
+        self.inputs.publish_diagnostics('ompr_contour_ctrl')
+        self.inputs.subscribe(JointReference, JOINT_REFERENCE, LATCHED, self.on_raw_reference)
+        self.inputs.subscribe(JointState, JOINT_STATES, STREAM, self.on_raw_joint_state)
         self.get_logger().info('strategy %s, %g Hz, estimator %s, waiting for the joint '
                                'reference' % (strategy, rate, self.config.estimator))
 
+    def destroy_node(self):
+        if getattr(self, 'inputs', None) is not None:
+            self.inputs.destroy()
+            self.inputs = None
+        return super().destroy_node()
+
+    # -- inputs -----------------------------------------------------------------------
+    def on_foreign_writer(self, topic, writer):
+        text = self.inputs.foreign_text(topic, writer)
+        if self.inputs.policy == 'fault':
+            if not self.faulted:
+                self.raise_fault('foreign_writer', text + ': holding', max(self.last_step, 0))
+            return
+        self.get_logger().warning(text)
+        self.publish_fault('foreign_writer', text, Fault.SEVERITY_WARN, max(self.last_step, 0))
+        self.inputs.publish_status()
+
+    def refuse(self, topic, writer, reason, text, k=None):
+        """A message refused: from the graph's own writer (pinned) a fault (hold from now
+        on), from any other writer (none pinned yet) counted and logged only."""
+        own = self.inputs.pinned(topic)
+        if own is not None and writer.gid == own.gid:
+            self.inputs.refuse(topic, reason, text, warn=False)
+            if not self.faulted:
+                code = 'bad_reference' if topic == JOINT_REFERENCE else 'bad_joint_state'
+                self.raise_fault(code, text + ': holding', max(self.last_step, 0) if k is None
+                                 else k)
+            return
+        self.inputs.refuse(topic, reason, '%s (from %s, not taken)' % (text, writer))
+
     # -- reference --------------------------------------------------------------------
-    def on_reference(self, msg):
+    def on_raw_reference(self, data, writer):
+        if self.reference_data is not None:
+            if data != self.reference_data:
+                self.inputs.refuse(JOINT_REFERENCE, 'changed', 'a changed joint reference '
+                                   'while one is held: refused, the held one kept')
+                self.publish_fault('reference_changed', 'a changed joint reference (%d '
+                                   'bytes, %s) while one is held: refused, the held one kept'
+                                   % (len(data), writer), Fault.SEVERITY_WARN,
+                                   max(self.last_step, 0))
+            return
         try:
+            msg = deserialize_message(data, JointReference)
+        except Exception as error:           # rclpy raises RMWError / RuntimeError
+            self.refuse(JOINT_REFERENCE, writer, 'undecodable', '%d bytes that are no '
+                        'ompr_msgs/JointReference (%s)' % (len(data), error))
+            return
+        try:
+            check_joint_reference(msg, self.bounds, PATH_TYPES)
             reference = msg_to_joint_samples(msg)
             controller = ContourController(self.model, reference, self.config, self.strategy,
                                            self.period_ns * 1e-9)
-        except (ValueError, np.linalg.LinAlgError) as error:
-            self.raise_fault('bad_reference', 'joint reference rejected: %s' % error, 0)
+        except (ValueError, np.linalg.LinAlgError) as error:   # MessageProblem is one
+            self.refuse(JOINT_REFERENCE, writer, 'invalid', 'joint reference rejected: %s'
+                        % error)
+            if self.inputs.may_pin(JOINT_REFERENCE, writer) and not self.faulted:
+                self.raise_fault('bad_reference', 'joint reference rejected: %s' % error, 0)
             return
+        if not self.inputs.accept(JOINT_REFERENCE, writer):
+            return
+        self.reference_data = data
         self.controller = controller
         self.last_step = -1
         self.get_logger().info('joint reference of %d samples (%.3f s) received: %s ready'
                                % (reference.sample_count, reference.time[-1], self.strategy))
 
     # -- joint states -----------------------------------------------------------------
-    def _check(self, msg, k):
-        """The reason this joint state is unusable, or None."""
-        names = msg.name
-        if names == _AXIS_LIST and len(msg.position) == 5 and len(msg.velocity) == 5:
-            # the plant's own layout: one vectorised finiteness check (the hot path)
-            self.index = None
-            if math.isfinite(sum(msg.position) + sum(msg.velocity)):
-                return None
-            return self._non_finite(msg, k, range(5))
-        names = list(names)
-        if self.index is None or len(names) != len(self.index) or \
-                any(names[i] != n for i, n in zip(self.index, AXIS_NAMES)):
-            missing = [n for n in AXIS_NAMES if n not in names]
-            if missing:
-                return 'joint state of step %d misses axis %s (names %s)' % (
-                    k, ', '.join(missing), names)
-            self.index = [names.index(n) for n in AXIS_NAMES]
-        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            return 'joint state of step %d has %d names, %d positions, %d velocities' % (
-                k, len(names), len(msg.position), len(msg.velocity))
-        return self._non_finite(msg, k, self.index)
-
-    @staticmethod
-    def _non_finite(msg, k, index):
-        for field in ('position', 'velocity'):
-            values = getattr(msg, field)
-            for i, name in zip(index, AXIS_NAMES):
-                if not math.isfinite(values[i]):
-                    return 'joint state of step %d has %s %r for %s' % (
-                        k, field, float(values[i]), name)
-        return None
-
-    def on_raw_joint_state(self, data):
+    def on_raw_joint_state(self, data, writer):
         try:
             msg = self.read_joint_state(data)
         except CdrError:                     # another sender's layout: the message path
             try:
                 msg = deserialize_message(data, JointState)
-            except RuntimeError as error:    # not a JointState at all (rclpy's RMWError)
-                if not self.faulted:
-                    self.raise_fault('bad_joint_state', 'malformed joint state (%d bytes: '
-                                     '%s): holding' % (len(data), error),
-                                     max(self.last_step, 0))
-                return                       # no step to answer: the plant's next states
-        self.on_joint_state(msg)             # get hold answers
+            except Exception as error:       # not a JointState at all (rclpy's RMWError)
+                self.refuse(JOINT_STATES, writer, 'undecodable', 'malformed joint state (%d '
+                            'bytes: %s)' % (len(data), error))
+                return
+        try:
+            k, index = check_joint_state(msg, self.bounds, self.period_ns)
+        except MessageProblem as problem:
+            k = None
+            try:
+                k = check_stamp(JOINT_STATES, msg.header.stamp) // self.period_ns
+            except MessageProblem:
+                pass
+            self.refuse(JOINT_STATES, writer, 'invalid', str(problem), k)
+            own = self.inputs.pinned(JOINT_STATES)
+            if own is not None and writer.gid == own.gid and k is not None and \
+                    k >= self.last_step and self.controller is not None:
+                # the graph's own state, unusable: answered with hold, the exchange not
+                # moved on (the plant's next states get hold answers)
+                self.publish_hold(msg, k, advance=False)
+            return
+        self.on_joint_state(msg, k, index, writer)
 
-    def on_joint_state(self, msg):
-        """A JointState, or a view of one (its arrays numpy, ompr_kinematics.wire)."""
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        k, remainder = divmod(stamp_ns, self.period_ns)
+    def on_joint_state(self, msg, k, index, writer):
+        """A checked JointState of step k (or a view of one, its arrays numpy:
+        ompr_kinematics.wire); `index`: the position of each AXIS_NAMES entry in its
+        arrays, None for that order."""
         if k < self.last_step:
             return                                   # older than what we answered: ignore
         if k == self.last_step and self.last_command is not None:
@@ -196,22 +248,17 @@ class ContourControllerNode(Node):
                     k, self.command_pub.get_subscription_count(),
                     self.error_pub.get_subscription_count()), throttle_duration_sec=2.0)
             return                                   # the plant republishes until we answer
-        problem = 'stamp %d ns is not a multiple of the control period %d ns' % (
-            stamp_ns, self.period_ns) if remainder else self._check(msg, k)
-        if problem is not None and not self.faulted:
-            self.raise_fault('bad_joint_state', problem + ': holding', k)
-        if self.faulted:
-            # a rejected state (e.g. a rogue's, stamped ahead of the plant) is answered with
-            # hold but does not move the exchange on: the plant's own states keep getting
-            # (hold) answers
-            self.publish_hold(msg, k, advance=problem is None)
+        if not self.inputs.accept(JOINT_STATES, writer):   # pins the writer answered first
             return
-        if self.index is None:                       # AXIS_NAMES order: buffer copies
+        if self.faulted:
+            self.publish_hold(msg, k)
+            return
+        if index is None:                            # AXIS_NAMES order: buffer copies
             q = np.array(msg.position, dtype=np.float64)
             qdot = np.array(msg.velocity, dtype=np.float64)
         else:
-            q = np.array([msg.position[i] for i in self.index])
-            qdot = np.array([msg.velocity[i] for i in self.index])
+            q = np.array([msg.position[i] for i in index])
+            qdot = np.array([msg.velocity[i] for i in index])
         self.publish_output(msg, self.controller.step(k, q, qdot))
 
     def publish_output(self, state, out):
@@ -245,12 +292,16 @@ class ContourControllerNode(Node):
             self.last_step, self.last_command = int(k), cmd
 
     def raise_fault(self, code, text, k):
+        """Latch a fault: hold from now on."""
         self.faulted = True
         self.get_logger().error(text)
+        self.publish_fault(code, text, Fault.SEVERITY_HOLD, k)
+
+    def publish_fault(self, code, text, severity, k):
         fault = Fault()
         fault.header.stamp = self.get_clock().now().to_msg()
         fault.node = self.get_name()
-        fault.severity = Fault.SEVERITY_HOLD
+        fault.severity = severity
         fault.code = code
         fault.message = text
         fault.step_index = int(k)

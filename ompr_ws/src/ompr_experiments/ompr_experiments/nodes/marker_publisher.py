@@ -20,6 +20,14 @@ once its step's contour error has come (the controller answers after the plant),
 without it when the next state due comes first or 0.25 s (wall) have passed (the final
 state of a run has no command).
 
+Inputs (docs/architecture.md, "Validation of the inputs"): each topic is taken from one
+writer, the graph's own (ompr_kinematics.writer_guard, by publisher GID); another writer's
+messages are dropped and counted, the writer reported once in the log and on
+/diagnostics. Every field of what is drawn is checked (ompr_kinematics.core.message_checks:
+the task reference on arrival, a joint state when it is due, a contour error when its
+state is drawn); what fails is skipped and counted, with a warning naming the topic, the
+field, the value and the limit.
+
 Parameters (read-only; `ros2 param describe` gives units and ranges): PARAMETERS below.
 A bad value is a configuration error naming it (exit 2).
 """
@@ -42,13 +50,17 @@ from visualization_msgs.msg import MarkerArray
 from ompr_experiments.core.marker_cdr import encode_marker_array
 from ompr_experiments.core.markers import (MARKER_TOPIC, VELOCITY_ERROR_TOPIC, MarkerOptions,
                                            RobotScene, options_from_parameters)
+from ompr_contour_ctrl.core.trajectories import PATH_TYPES
 from ompr_kinematics.conversions import msg_to_task_samples
+from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_contour_error,
+                                                 check_joint_state, check_task_reference)
 from ompr_kinematics.core.parallel import ForwardKinematicsError
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
 from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import LATCHED, check_parameters, run_node
 from ompr_kinematics.wire import CdrError, JointStateReader, read_contour_error_world
+from ompr_kinematics.writer_guard import GuardedInput
 
 NODE_NAME = 'marker_publisher'
 NS = 1_000_000_000
@@ -105,23 +117,22 @@ class MarkerPublisher(Node):
             from ompr_experiments.nodes.recorder import lower_priority
             lower_priority(self.nice)
         self.scene = RobotScene(robot, options)
+        self.bounds = Bounds.from_model(robot.model)
         self.received = 0              # joint states taken
         self.published = 0             # scenes published
         self.skipped = 0               # states due but not drawable
         self._reader = JointStateReader()
-        self._order = None             # (names, index of each AXIS_NAMES entry)
         self._errors = collections.OrderedDict()
         self._pending = None           # (stamp_ns, q, qdot) due, waiting for its error
         self._pending_since = 0.0      # monotonic s
         self._markers = self.create_publisher(MarkerArray, MARKER_TOPIC, VIEWER_QOS)
         self._velocity = self.create_publisher(Vector3Stamped, VELOCITY_ERROR_TOPIC,
                                                VIEWER_QOS)
-        self.create_subscription(JointState, '/joint_states', self._on_state, STATE_QOS,
-                                 raw=True)
-        self.create_subscription(ContourError, '/ompr/contour_error', self._on_error,
-                                 STATE_QOS, raw=True)
-        self.create_subscription(TaskReference, '/ompr/task_reference', self._on_task,
-                                 LATCHED)
+        self.inputs = GuardedInput(self, 'reject', self._on_foreign_writer)
+        self.inputs.publish_diagnostics('ompr_experiments', period=1.0)
+        self.inputs.subscribe(JointState, '/joint_states', STATE_QOS, self._on_state)
+        self.inputs.subscribe(ContourError, '/ompr/contour_error', STATE_QOS, self._on_error)
+        self.inputs.subscribe(TaskReference, '/ompr/task_reference', LATCHED, self._on_task)
         self.create_timer(_PENDING_TIMEOUT / 2, self._flush_pending,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -130,44 +141,63 @@ class MarkerPublisher(Node):
                            options.error_gain, options.color_range * 1e3))
 
     # ----------------------------------------------------------------- callbacks
-    def _on_task(self, msg):
-        self.scene.set_task(msg_to_task_samples(msg))
+    def destroy_node(self):
+        inputs = getattr(self, 'inputs', None)
+        if inputs is not None:
+            inputs.destroy()
+            self.inputs = None
+        return super().destroy_node()
 
-    def _joint_arrays(self, data):
+    def _on_foreign_writer(self, topic, writer):
+        self.get_logger().warning(self.inputs.foreign_text(topic, writer))
+
+    def _on_task(self, data, writer):
+        topic = '/ompr/task_reference'
+        try:
+            msg = deserialize_message(data, TaskReference)
+        except Exception as error:              # bytes that are no TaskReference
+            self.inputs.refuse(topic, 'undecodable', '%d bytes: %s' % (len(data), error))
+            return
+        try:
+            check_task_reference(msg, PATH_TYPES, topic=topic)
+            task = msg_to_task_samples(msg)
+        except ValueError as error:             # MessageProblem is one
+            self.inputs.refuse(topic, 'invalid', str(error))
+            return
+        if self.inputs.accept(topic, writer):
+            self.scene.set_task(task)
+
+    def _joint_arrays(self, data, writer):
         """(stamp_ns, q, qdot) in AXIS_NAMES order, or None for a state not drawn."""
+        topic = '/joint_states'
         try:
             view = self._reader(data)
         except CdrError:
             try:
                 view = deserialize_message(data, JointState)
             except Exception as error:           # bytes that are no JointState
-                self._warn('ignoring a malformed joint state (%d bytes: %s)' % (len(data),
-                                                                                 error))
+                self.inputs.refuse(topic, 'undecodable', '%d bytes: %s' % (len(data), error))
                 return None
-        names = tuple(view.name)
-        if self._order is None or self._order[0] != names:
-            try:
-                self._order = (names, [names.index(n) for n in AXIS_NAMES])
-            except ValueError:
-                self._warn('ignoring a joint state with names %s' % (list(names),))
-                return None
-        index = self._order[1]
+        try:
+            _, index = check_joint_state(view, self.bounds, 1, topic=topic)
+        except MessageProblem as problem:
+            self.inputs.refuse(topic, 'invalid', str(problem))
+            return None
+        if not self.inputs.accept(topic, writer):
+            return None
         position, velocity = np.asarray(view.position), np.asarray(view.velocity)
-        if position.shape[0] < len(names) or velocity.shape[0] < len(names):
-            return None
-        q, qdot = position[index], velocity[index]
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
-            return None
-        return view.header.stamp.sec * NS + view.header.stamp.nanosec, q, qdot
+        if index is not None:
+            position, velocity = position[index], velocity[index]
+        return view.header.stamp.sec * NS + view.header.stamp.nanosec, position, velocity
 
-    def _on_state(self, data):
+    def _on_state(self, data, writer):
         self.received += 1
         if len(data) >= 12 and data[1] == 1:       # little-endian CDR: the stamp first
             stamp = int.from_bytes(data[4:8], 'little', signed=True) * NS + \
                 int.from_bytes(data[8:12], 'little')
             if not self.scene.is_due(stamp):
                 return
-        state = self._joint_arrays(data)
+        state = self._joint_arrays(data, writer)
         if state is None or not self.scene.due(state[0]):
             return
         if self._pending is not None:              # its error never came: draw without
@@ -187,28 +217,45 @@ class MarkerPublisher(Node):
             pending, self._pending = self._pending, None
             self._draw(*pending, None)
 
-    def _on_error(self, data):
+    def _on_error(self, data, writer):
         try:
             sec, nanosec, _, x, y, z, magnitude = read_contour_error_world(data)
         except CdrError:
             try:
                 msg = deserialize_message(data, ContourError)
             except Exception as error:
-                self._warn('ignoring a malformed contour error (%d bytes: %s)'
-                           % (len(data), error))
+                self.inputs.refuse('/ompr/contour_error', 'undecodable', '%d bytes: %s'
+                                   % (len(data), error))
                 return
             sec, nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
             (x, y, z), magnitude = msg.error_world, msg.magnitude
         stamp = sec * NS + nanosec
-        self._errors[stamp] = (np.array([x, y, z]), float(magnitude))
+        self._errors[stamp] = (np.array([x, y, z]), float(magnitude), data, writer)
         while len(self._errors) > _ERROR_MEMORY:
             self._errors.popitem(last=False)
         if self._pending is not None and self._pending[0] == stamp:
             pending, self._pending = self._pending, None
             self._draw(*pending, self._errors[stamp])
 
+    def _checked_error(self, error):
+        """(error_world, magnitude) of a stored contour error once every field of it is
+        checked, None if it fails (counted, the state drawn without it)."""
+        if error is None:
+            return None
+        world, magnitude, data, writer = error
+        topic = '/ompr/contour_error'
+        try:
+            check_contour_error(deserialize_message(data, ContourError), topic=topic)
+        except Exception as problem:            # MessageProblem, or undecodable
+            self.inputs.refuse(topic, 'invalid', str(problem))
+            return None
+        if not self.inputs.accept(topic, writer):
+            return None
+        return world, magnitude
+
     # ----------------------------------------------------------------- drawing
     def _draw(self, stamp, q, qdot, error):
+        error = self._checked_error(error)
         world, magnitude = error if error is not None else (None, None)
         try:
             markers = self.scene.draw(stamp, q, world, magnitude)

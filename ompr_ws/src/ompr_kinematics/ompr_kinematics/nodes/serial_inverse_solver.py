@@ -10,6 +10,16 @@ an error naming the sample index, time, position and limit is logged and publish
 ompr_msgs/Fault on /ompr/fault (transient local, depth 10); nothing goes to
 /ompr/joint_reference. The node keeps running and solves the next reference.
 
+Inputs (docs/architecture.md, "Validation of the inputs"): the task reference is taken
+from one writer, the graph's own (ompr_kinematics.writer_guard: the writer of the first
+accepted reference, known by its publisher GID; while the planner is in the graph, only
+it); another writer's references are dropped and counted and the writer reported once
+(log, Fault foreign_writer, /diagnostics; with foreign_writers: fault a stop fault).
+Every field is checked first (ompr_kinematics.core.message_checks: sizes, finiteness,
+sample counts against times, uniform increasing times, unit Frenet vectors, curvature
+radii), naming the field, the value and the rule. Once a joint reference is published, a
+changed task reference is refused (reference_changed), the published one kept.
+
 Parameters: robot_file (string, '' = the package's config/ompr_robot.yaml),
 method ('closed_form' or 'search': how O3 is found, eqs. 7-8), exit_on_reject (bool: exit
 with status 3 after a rejection, once the fault is delivered; what a run script wants).
@@ -24,11 +34,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ompr_msgs.msg import Fault, JointReference, TaskReference
 
+from rclpy.serialization import deserialize_message
+
 from ..conversions import joint_samples_to_msg, msg_to_task_samples
+from ..core.message_checks import check_task_reference
 from ..core.robot import OmprRobot, ReachabilityError
 from ..core.robot_model import RobotConfigError, load_robot
 from ..parameter_table import Param, ParameterTable, declare_table
 from ..ros_common import check_parameters, run_node
+from ..writer_guard import POLICIES, GuardedInput
 
 TASK_TOPIC = '/ompr/task_reference'
 JOINT_TOPIC = '/ompr/joint_reference'
@@ -53,6 +67,9 @@ PARAMETERS = ParameterTable(NODE_NAME, [
           choices=METHODS),
     Param('exit_on_reject', False, 'Exit with status 3 after rejecting a reference (once '
           'the fault is delivered), instead of waiting for the next one'),
+    Param('foreign_writers', 'reject', "A second publisher on /ompr/task_reference: 'reject' "
+          "(drop and count its messages, warn once) or 'fault' (the same, with a stop "
+          'fault, and exit 1 with exit_on_reject)', choices=POLICIES),
 ])
 PARAMETER_NAMES = PARAMETERS.names
 EXIT_REJECTED = 3
@@ -78,31 +95,72 @@ class SerialInverseSolver(Node):
         self.exit_code = None
         self._joint_pub = self.create_publisher(JointReference, JOINT_TOPIC, LATCHED)
         self._fault_pub = self.create_publisher(Fault, FAULT_TOPIC, FAULT_QOS)
-        self._task_sub = self.create_subscription(TaskReference, TASK_TOPIC, self._on_task,
-                                                  LATCHED)
+        self.published_data = None      # CDR bytes of the task reference solved
+        self.inputs = GuardedInput(self, values['foreign_writers'], self._on_foreign_writer)
+        self.inputs.publish_diagnostics('ompr_kinematics')
+        self.inputs.subscribe(TaskReference, TASK_TOPIC, LATCHED, self._on_raw_task)
         self.get_logger().info('robot %s (%s), method %s; waiting for %s' % (
             self.robot.model.name, self.robot.model.source, self.method, TASK_TOPIC))
 
-    def _on_task(self, msg):
+    def destroy_node(self):
+        inputs = getattr(self, 'inputs', None)
+        if inputs is not None:
+            inputs.destroy()
+            self.inputs = None
+        return super().destroy_node()
+
+    def _on_foreign_writer(self, topic, writer):
+        text = self.inputs.foreign_text(topic, writer)
+        self.get_logger().warning(text)
+        fatal = self.inputs.policy == 'fault'
+        self._publish_fault('foreign_writer', text,
+                            Fault.SEVERITY_STOP if fatal else Fault.SEVERITY_WARN)
+        self.inputs.publish_status()
+        if fatal and self.exit_on_reject:
+            self.exit_code = 1
+            self.done = True
+
+    def _on_raw_task(self, data, writer):
+        if self.published_data is not None:
+            if data != self.published_data:
+                text = ('a changed task reference (%d bytes, %s) after %s was published: '
+                        'refused, the published one kept' % (len(data), writer, JOINT_TOPIC))
+                self.inputs.refuse(TASK_TOPIC, 'changed', text)
+                self._publish_fault('reference_changed', text, Fault.SEVERITY_WARN)
+            return
         try:
+            msg = deserialize_message(data, TaskReference)
+        except Exception as error:           # rclpy raises RMWError / RuntimeError
+            self._reject('invalid_task_reference', '%s: %d bytes that are no '
+                         'ompr_msgs/TaskReference (%s)' % (TASK_TOPIC, len(data), error),
+                         writer, 'undecodable')
+            return
+        self._on_task(msg, data, writer)
+
+    def _on_task(self, msg, data, writer):
+        try:
+            check_task_reference(msg, topic=TASK_TOPIC)
             task = msg_to_task_samples(msg)
-        except ValueError as error:
-            self._reject('invalid_task_reference', 'invalid task reference %r: %s'
-                         % (msg.path_name, error))
+        except ValueError as error:          # MessageProblem is one
+            self._reject('invalid_task_reference', 'invalid task reference %r, nothing '
+                         'published on %s: %s' % (msg.path_name, JOINT_TOPIC, error), writer)
+            return
+        if not self.inputs.accept(TASK_TOPIC, writer):
             return
         try:
             joints = self.robot.inverse_solution(task, method=self.method)
         except ReachabilityError as error:
             self._reject('unreachable_reference', 'task reference %r (%d samples) rejected, '
                          'nothing published on %s: %s' % (task.path_name, task.sample_count,
-                                                           JOINT_TOPIC, error))
+                                                           JOINT_TOPIC, error), writer)
             return
-        except ValueError as error:
+        except (ValueError, ArithmeticError, IndexError) as error:
             self._reject('invalid_task_reference', 'task reference %r rejected, nothing '
-                         'published on %s: %s' % (task.path_name, JOINT_TOPIC, error))
+                         'published on %s: %s' % (task.path_name, JOINT_TOPIC, error), writer)
             return
         out = joint_samples_to_msg(joints, stamp=self.get_clock().now().to_msg())
         self._joint_pub.publish(out)
+        self.published_data = data
         self.solved_count += 1
         cond = joints.jacobian_condition
         self.get_logger().info(
@@ -111,21 +169,31 @@ class SerialInverseSolver(Node):
                 joints.position[:, :3].min(), joints.position[:, :3].max(),
                 cond.min() if cond.size else 0.0, cond.max() if cond.size else 0.0))
 
-    def _reject(self, code, text):
+    def _reject(self, code, text, writer=None, reason='invalid'):
+        """A refused task reference: counted and a stop fault (the run cannot start); with
+        exit_on_reject the node exits 3, unless the reference came from a stranger while
+        the graph's own planner is there (a stranger cannot stop the experiment)."""
         self.rejected_count += 1
-        self.get_logger().error(text)
+        stranger = writer is not None and not self.inputs.may_pin(TASK_TOPIC, writer)
+        if stranger:
+            self.inputs.refuse(TASK_TOPIC, reason, '%s (from %s, not taken)' % (text, writer))
+            return
+        self.inputs.refuse(TASK_TOPIC, reason, text, warn=False)
+        self._publish_fault(code, text, Fault.SEVERITY_STOP)
+        if self.exit_on_reject:
+            self.exit_code = EXIT_REJECTED
+            self.done = True
+
+    def _publish_fault(self, code, text, severity):
         fault = Fault()
         fault.header.stamp = self.get_clock().now().to_msg()
         fault.header.frame_id = 'world'
         fault.node = self.get_fully_qualified_name()
-        fault.severity = Fault.SEVERITY_STOP
+        fault.severity = severity
         fault.code = code
         fault.message = text
         fault.step_index = 0
         self._fault_pub.publish(fault)
-        if self.exit_on_reject:
-            self.exit_code = EXIT_REJECTED
-            self.done = True
 
     def deliver_pending(self, timeout=FAULT_DELIVERY_TIMEOUT):
         """Before exiting after a rejection: the fault is transient local, but it dies

@@ -20,9 +20,17 @@ counted with the stale ones and the worst lateness (/diagnostics, log). The run 
 a Fault (brake, exit 1) when the plant has to hold (the latest command is older than
 stale_command_limit: 'realtime_hold') or when more than deadline_miss_limit of the run's
 periods missed their deadline ('deadline_misses').
-Commands with NaN/Inf, a wrong size, an unknown mode or a future step index, and bytes
-that are no ServoCommand at all, are rejected and logged, never applied; older step
-indices are ignored.
+Inputs (docs/architecture.md, "Validation of the inputs"): both topics are taken from one
+writer each, the graph's own (ompr_kinematics.writer_guard: the writer of the first
+accepted message, known by its publisher GID); another writer's messages are dropped and
+counted and the writer is reported once (log, Fault foreign_writer, /diagnostics), and
+with foreign_writers: fault the plant brakes and stops. Every field is checked
+(ompr_kinematics.core.message_checks): commands with NaN/Inf, a wrong size, an unknown
+mode, a stamp that is not step_index x T, a position reference beyond the stroke or a
+future step index, and bytes that are no ServoCommand at all, are rejected and logged,
+never applied; older step indices are ignored. A MODE_HOLD command of the controller (its
+fault, on /ompr/fault) brakes the plant and stops the run (Fault hold_commanded, exit 1).
+A changed joint reference once one is held is refused (reference_changed).
 """
 
 import math
@@ -35,20 +43,23 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from ompr_kinematics.conversions import msg_to_joint_samples
+from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_joint_reference,
+                                                 check_servo_command)
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
 from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, LATCHED,
                                         STREAM, check_parameters, run_node)
+from ompr_kinematics.writer_guard import POLICIES, GuardedInput
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
 
 from ..conversions import (ServoCommandReader, StateImages, read_servo_command_bytes,
                            stamp_of_step)
-from ..core.plant import CommandError, PlantOptions, PlantState, ServoPlant
+from ..core.plant import MODE_HOLD, CommandError, PlantOptions, PlantState, ServoPlant
 
 NODE_NAME = 'servo_plant'
 JOINT_REFERENCE_TOPIC = '/ompr/joint_reference'
@@ -106,6 +117,9 @@ PARAMETERS = ParameterTable(NODE_NAME, [
     Param('diagnostics_period', 1.0, 'Publish /diagnostics this often (wall)', unit='s',
           range=(0.01, 3600.0)),
     Param('seed', 0, 'Seed of every random draw of the plant', range=(0, 2 ** 31 - 1)),
+    Param('foreign_writers', 'reject', 'A second publisher on /ompr/servo_command or '
+          "/ompr/joint_reference: 'reject' (drop and count its messages, warn once) or "
+          "'fault' (the same, and brake and stop the run)", choices=POLICIES),
     Param('mass_scale', 1.0, 'Plant / nominal masses and inertias (mismatch)',
           range=(0.1, 10.0)),
     Param('mismatch_std', 0.0, 'Random (seeded) relative spread of mass and friction',
@@ -176,10 +190,12 @@ class ServoPlantNode(Node):
         self.fault_pub = self.create_publisher(Fault, FAULT_TOPIC, FAULT_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                               DIAGNOSTICS_QOS)
-        self.create_subscription(JointReference, JOINT_REFERENCE_TOPIC, self.on_reference,
-                                 LATCHED)
-        self.create_subscription(ServoCommand, COMMAND_TOPIC, self.on_raw_command, STREAM,
-                                 raw=True)
+        self.bounds = Bounds.from_model(self.robot)
+        self.reference_data = None      # CDR bytes of the joint reference held
+        self.inputs = GuardedInput(self, values['foreign_writers'], self.on_foreign_writer)
+        self.inputs.subscribe(JointReference, JOINT_REFERENCE_TOPIC, LATCHED,
+                              self.on_raw_reference)
+        self.inputs.subscribe(ServoCommand, COMMAND_TOPIC, STREAM, self.on_raw_command)
         # /clock goes out only while someone subscribes (use_sim_time nodes, the recorder):
         # checked on the tick timer, not per step
         self.clock_wanted = True
@@ -227,21 +243,46 @@ class ServoPlantNode(Node):
                self.robot.source, self.expected_subscribers, JOINT_STATE_TOPIC))
 
     # ---------------------------------------------------------------------- reference
-    def on_reference(self, msg):
-        if self.phase != _WAITING:
-            self.get_logger().warn('a new joint reference during the run: ignored')
+    def destroy_node(self):
+        inputs = getattr(self, 'inputs', None)
+        if inputs is not None:
+            inputs.destroy()
+            self.inputs = None
+        return super().destroy_node()
+
+    def on_foreign_writer(self, topic, writer):
+        text = self.inputs.foreign_text(topic, writer)
+        self.get_logger().warning(text)
+        if self.inputs.policy == 'fault' and self.phase == _RUNNING:
+            self.fail('foreign_writer', text)
+            return
+        self.raise_fault('foreign_writer', text, Fault.SEVERITY_WARN)
+
+    def on_raw_reference(self, data, writer):
+        if self.reference_data is not None:
+            if data != self.reference_data:
+                text = ('a changed joint reference (%d bytes, %s) %s: refused, the held one '
+                        'kept' % (len(data), writer, 'during the run' if self.phase !=
+                                  _WAITING else 'before the start'))
+                self.inputs.refuse(JOINT_REFERENCE_TOPIC, 'changed', text)
+                self.raise_fault('reference_changed', text, Fault.SEVERITY_WARN)
             return
         try:
-            joints = msg_to_joint_samples(msg)
-            if joints.sample_count < 1:
-                raise ValueError('no samples')
-            q0 = np.asarray(joints.position[0], dtype=float)
-            if q0.shape != (len(AXIS_NAMES),) or not np.all(np.isfinite(q0)):
-                raise ValueError('first pose %s is not 5 finite values' % (q0,))
-        except (ValueError, KeyError, IndexError) as error:
-            self.raise_fault('bad_reference', 'joint reference rejected: %s' % error,
-                             Fault.SEVERITY_WARN)
+            msg = deserialize_message(data, JointReference)
+        except Exception as error:           # rclpy raises RMWError / RuntimeError
+            self._refuse_reference(writer, 'undecodable', '%d bytes that are no '
+                                   'ompr_msgs/JointReference (%s)' % (len(data), error))
             return
+        try:
+            check_joint_reference(msg, self.bounds)
+            joints = msg_to_joint_samples(msg)
+            q0 = np.asarray(joints.position[0], dtype=float)
+        except ValueError as error:          # MessageProblem is one
+            self._refuse_reference(writer, 'invalid', 'joint reference rejected: %s' % error)
+            return
+        if not self.inputs.accept(JOINT_REFERENCE_TOPIC, writer):
+            return
+        self.reference_data = data
         self.q0 = q0
         self.reference_duration = float(joints.time[-1] - joints.time[0])
         self.final_step = int(math.ceil((self.reference_duration + self.settle_time)
@@ -250,6 +291,11 @@ class ServoPlantNode(Node):
             'joint reference: %d samples, %.3f s; the run is %d steps (%.3f s sim), start '
             'pose %s' % (joints.sample_count, self.reference_duration, self.final_step,
                          self.final_step * self.T, np.array2string(q0, precision=5)))
+
+    def _refuse_reference(self, writer, reason, text):
+        self.inputs.refuse(JOINT_REFERENCE_TOPIC, reason, text)
+        if self.inputs.may_pin(JOINT_REFERENCE_TOPIC, writer):    # the graph's own: a fault
+            self.raise_fault('bad_reference', text, Fault.SEVERITY_WARN)
 
     # ---------------------------------------------------------------------- start, tick
     def on_tick(self):
@@ -320,20 +366,21 @@ class ServoPlantNode(Node):
         if count == 1:
             self.raise_fault(code, 'command rejected: %s' % text, Fault.SEVERITY_WARN, k)
 
-    def on_raw_command(self, data):
+    def on_raw_command(self, data, writer):
         if self.phase != _RUNNING:
             return
         try:
             msg = read_servo_command_bytes(data)
-        except RuntimeError as error:        # not a ServoCommand at all (rclpy's RMWError)
+        except Exception as error:           # not a ServoCommand at all (rclpy's RMWError)
             self.stats['commands'] += 1
             self._reject('bad_command', 'malformed command (%d bytes: %s)' % (len(data), error),
                          self.k)
             return
-        self.on_command(msg)
+        self.on_command(msg, writer)
 
-    def on_command(self, msg):
-        """A ServoCommand, or a view of one (its arrays numpy, ompr_kinematics.wire)."""
+    def on_command(self, msg, writer=None):
+        """A ServoCommand, or a view of one (its arrays numpy, ompr_kinematics.wire), of
+        `writer` (ompr_kinematics.writer_guard.Writer; None: taken as the graph's own)."""
         if self.phase != _RUNNING:
             return
         stats = self.stats
@@ -343,8 +390,8 @@ class ServoPlantNode(Node):
         if idx > k:
             self.stats['future'] += 1
             try:                       # a malformed one is named as such (it is never used)
-                self.plant.check_command(self.command_reader.read(msg))
-            except CommandError as error:
+                check_servo_command(msg, self.bounds, self.period_ns, stamp=False)
+            except MessageProblem as error:
                 self._reject('bad_command', 'step %d: %s' % (idx, error), k)
                 return
             self._reject('future_step_index', 'step_index %d is ahead of the plant (step %d)'
@@ -358,7 +405,18 @@ class ServoPlantNode(Node):
         elif self.latest is not None and idx < self.latest.step_index:
             stats['ignored_old'] += 1
             return
+        try:
+            check_servo_command(msg, self.bounds, self.period_ns)
+        except MessageProblem as error:
+            self._reject('bad_command', 'step %d: %s' % (idx, error), k)
+            return
+        if writer is not None and not self.inputs.accept(COMMAND_TOPIC, writer):
+            return
         command = self.command_reader.read(msg)
+        if command.mode == MODE_HOLD:
+            self.fail('hold_commanded', 'the controller commands a hold at step %d (its fault '
+                      'is on /ompr/fault): braking and stopping' % idx)
+            return
         if lockstep:
             try:        # ServoPlant.step checks the command; a bad one changes nothing
                 self.advance(command)
@@ -491,6 +549,8 @@ class ServoPlantNode(Node):
                        ('latency_ms.p99', '%.3f' % np.percentile(lat, 99)),
                        ('latency_ms.max', '%.3f' % lat.max())]
         values += [('max_effort.' + n, '%.3f' % e) for n, e in zip(AXIS_NAMES, self.max_effort)]
+        if self.inputs is not None:
+            values += self.inputs.diagnostic_values()
         return values
 
     def publish_diagnostics(self):
@@ -500,6 +560,8 @@ class ServoPlantNode(Node):
         status.name = '%s: plant' % self.get_name()
         status.hardware_id = 'ompr_sim_plant'
         problems = self.stats['rejected'] + self.stats['late'] + self.stats['missing']
+        if self.inputs is not None:
+            problems += self.inputs.dropped() + sum(self.inputs.rejected.values())
         if self.exit_code not in (None, 0):
             status.level = DiagnosticStatus.ERROR
             status.message = 'stopped on a fault'
