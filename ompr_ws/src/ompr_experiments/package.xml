@@ -14,6 +14,7 @@
   <exec_depend>ompr_contour_ctrl</exec_depend>
   <exec_depend>ompr_sim_plant</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>

@@ -10,6 +10,14 @@ message of `iter_messages` / `read_messages` (log-time order), goes through rclp
 CDR deserializer into the installed message types (this module therefore needs the ROS
 environment, unlike core/). Republished plant states (lock-step: state k sent again
 while waiting) and repeated commands are kept once, at their first occurrence.
+
+A bag holds every message as it was on the wire, a stranger's too (docs/architecture.md,
+"Validation of the inputs"). Messages that do not decode as their topic's type
+('undecodable': random bytes, truncated CDR) or break the rules of the graph's own
+('invalid': non-finite values, wrong sizes or axis names) are skipped and counted per
+topic: `RunData.skipped`, `iter_messages(..., skipped=dict)`; the tools say so. A read
+error advises `bag_tool repair` only when the MCAP file really lacks its summary and
+footer (a killed recording).
 """
 
 import array
@@ -27,6 +35,8 @@ from sensor_msgs.msg import JointState
 import yaml
 
 from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
+from ompr_kinematics.core.message_checks import (MessageProblem, check_joint_reference,
+                                                 check_task_reference)
 from ompr_kinematics.core.robot_model import AXIS_NAMES
 from ompr_kinematics.wire import (CdrError, JointStateReader, read_contour_error_world,
                                   read_pose_position, read_servo_command, read_twist_linear)
@@ -46,11 +56,43 @@ TYPES = {
 RUN_TOPICS = tuple(TYPES)          # what read_run reads
 TYPES['/ompr/fault'] = Fault       # for iter_messages / read_messages / export
 _LATCHED = ('/ompr/task_reference', '/ompr/joint_reference', '/ompr/run_description')
+
+
+class _NoBounds:
+    """The bag reader checks a recorded joint reference's layout, not the robot's limits
+    (a bag may come from another robot description)."""
+    low = high = None
+    up_length = (-np.inf, np.inf)
+    max_jacobian_condition = np.inf
+
+
+_NO_BOUNDS = _NoBounds()
 _NS = 1_000_000_000
 
 
 class BagReadError(RuntimeError):
     """A bag that does not exist, cannot be read or lacks what a report needs."""
+
+
+class _Skip(Exception):
+    """A message left out: `reason` 'undecodable' or 'invalid'."""
+
+    def __init__(self, reason):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def count_skipped(skipped, topic, reason):
+    """Add one skipped message of `topic` to `skipped` ({topic: {reason: n}})."""
+    counts = skipped.setdefault(topic, {})
+    counts[reason] = counts.get(reason, 0) + 1
+
+
+def skipped_text(skipped):
+    """'/joint_states: 12 undecodable, 3 invalid; ...' ('' when none)."""
+    return '; '.join('%s: %s' % (topic, ', '.join('%d %s' % (n, reason) for reason, n in
+                                                  sorted(counts.items())))
+                     for topic, counts in sorted(skipped.items()))
 
 
 def mcap_file(bag):
@@ -66,8 +108,12 @@ def mcap_file(bag):
 
 
 def _unreadable(path, error):
-    return BagReadError('cannot read %s: %s (a killed recording? try `bag_tool repair`)'
-                        % (path, error))
+    """The error of a bag that cannot be read; the repair advice only for an MCAP file
+    without its summary and footer (what a killed recorder leaves)."""
+    from .core.repair import mcap_is_complete
+    advice = '' if mcap_is_complete(path) else \
+        ' (the file has no MCAP summary: a killed recording? try `bag_tool repair`)'
+    return BagReadError('cannot read %s: %s%s' % (path, error, advice))
 
 
 def _iter_raw(path, topics, log_time_order=True):
@@ -96,28 +142,39 @@ def _types(topics):
     return {topic: TYPES[topic] for topic in topics}
 
 
-def iter_messages(bag, topics=None):
+def decode(data, message_type):
+    """rclpy's deserializer; _Skip('undecodable') for bytes that are no such message."""
+    try:
+        return deserialize_message(data, message_type)
+    except Exception:                    # rclpy raises RMWError / RuntimeError / ...
+        raise _Skip('undecodable') from None
+
+
+def iter_messages(bag, topics=None, skipped=None):
     """(topic, log_time_ns, message) of the wanted topics (default: TYPES), in log-time
-    order, one message at a time (rclpy message objects)."""
+    order, one message at a time (rclpy message objects). Undecodable messages are left
+    out and counted in `skipped` ({topic: {'undecodable': n}}) when given."""
     types = _types(TYPES if topics is None else topics)
     path = mcap_file(bag)
+    skipped = {} if skipped is None else skipped
 
     def messages():
         for topic, log_time, data in _iter_raw(path, types):
             try:
-                message = deserialize_message(data, types[topic])
-            except Exception as error:
-                raise _unreadable(path, error) from None
+                message = decode(data, types[topic])
+            except _Skip as skip:
+                count_skipped(skipped, topic, skip.reason)
+                continue
             yield topic, log_time, message
     return messages()
 
 
-def read_messages(bag, topics=None):
+def read_messages(bag, topics=None, skipped=None):
     """{topic: [(log_time_ns, message), ...]} of the wanted topics (default: TYPES).
     Holds every message: for a few small topics; read_run streams."""
     wanted = set(TYPES if topics is None else topics)
     out = {name: [] for name in wanted}
-    for topic, log_time, message in iter_messages(bag, wanted):
+    for topic, log_time, message in iter_messages(bag, wanted, skipped):
         out[topic].append((log_time, message))
     return out
 
@@ -224,10 +281,22 @@ class _RunColumns:
 
     def latch(self, topic):
         def keep(log_time, data):
+            message = decode(data, TYPES[topic])      # the last valid one is kept
+            if topic == '/ompr/task_reference':
+                self._checked(check_task_reference, message, topic=topic)
+            elif topic == '/ompr/joint_reference':
+                self._checked(check_joint_reference, message, _NO_BOUNDS, topic=topic)
             last = self.latched[topic]
             if last is None or log_time >= last[0]:         # the last in log-time order
                 self.latched[topic] = (log_time, data)
         return keep
+
+    @staticmethod
+    def _checked(check, *args, **kwargs):
+        try:
+            check(*args, **kwargs)
+        except MessageProblem:
+            raise _Skip('invalid') from None
 
     def _parse(self, reader, data, topic, from_message=None):
         """reader(data) (a CdrError, or fast=False: from_message of rclpy's message)."""
@@ -236,18 +305,21 @@ class _RunColumns:
                 return reader(data)
             except CdrError:
                 pass
-        message = deserialize_message(data, TYPES[topic])
+        message = decode(data, TYPES[topic])
         return message if from_message is None else from_message(message)
 
     def add_state(self, log_time, data):
         m = self._parse(self.joint_state, data, '/joint_states')
         values = (m.position, m.velocity, m.effort)
         widths = tuple(len(v) for v in values)
+        if len(m.name) != len(AXIS_NAMES) or set(m.name) != set(AXIS_NAMES) or \
+                widths[0] != len(AXIS_NAMES) or widths[1] != len(AXIS_NAMES) or \
+                widths[2] not in (0, len(AXIS_NAMES)) or \
+                not np.isfinite(np.sum(values[0]) + np.sum(values[1]) + np.sum(values[2])):
+            raise _Skip('invalid')            # not a state of the graph's plant
         if widths != self.state_widths:
             if self.state_widths is not None:
-                raise BagReadError('bag %s: /joint_states with %d/%d/%d positions/velocities/'
-                                   'efforts after %d/%d/%d' % ((self.bag,) + widths +
-                                                               self.state_widths))
+                raise _Skip('invalid')
             self.state_widths = widths
         names = tuple(m.name)
         if names != self.last_names:
@@ -263,6 +335,8 @@ class _RunColumns:
 
     def add_pose(self, log_time, data):
         sec, nsec, x, y, z = self._parse(read_pose_position, data, '/ompr/tool_pose', _pose_msg)
+        if not np.isfinite(x + y + z) or nsec >= _NS or sec < 0:
+            raise _Skip('invalid')
         self.pose_log.append(log_time)
         self.pose_sec.append(sec)
         self.pose_nsec.append(nsec)
@@ -270,6 +344,8 @@ class _RunColumns:
 
     def add_twist(self, log_time, data):
         sec, nsec, x, y, z = self._parse(read_twist_linear, data, '/ompr/tool_twist', _twist_msg)
+        if not np.isfinite(x + y + z) or nsec >= _NS or sec < 0:
+            raise _Skip('invalid')
         self.twist_log.append(log_time)
         self.twist_sec.append(sec)
         self.twist_nsec.append(nsec)
@@ -277,6 +353,9 @@ class _RunColumns:
 
     def add_command(self, log_time, data):
         m = self._parse(read_servo_command, data, '/ompr/servo_command')
+        if any(len(field) != 5 for field in (m.position_reference, m.compensation,
+                                             m.velocity_feedforward, m.torque_feedforward)):
+            raise _Skip('invalid')
         self.command_log.append(log_time)
         self.command_sec.append(m.header.stamp.sec)
         self.command_nsec.append(m.header.stamp.nanosec)
@@ -288,6 +367,8 @@ class _RunColumns:
     def add_error(self, log_time, data):
         sec, nsec, step, x, y, z, magnitude = self._parse(
             read_contour_error_world, data, '/ompr/contour_error', _contour_error_msg)
+        if not np.isfinite(x + y + z + magnitude):
+            raise _Skip('invalid')
         self.error_log.append(log_time)
         self.error_sec.append(sec)
         self.error_nsec.append(nsec)
@@ -370,13 +451,16 @@ def read_run(bag, *, fast=True):
     path = mcap_file(bag)
     columns = _RunColumns(bag, fast)
     handlers = columns.handlers
+    skipped = {}
     for topic, log_time, data in _iter_raw(path, RUN_TOPICS, log_time_order=False):
         try:
             handlers[topic](log_time, data)
+        except _Skip as skip:
+            count_skipped(skipped, topic, skip.reason)
         except BagReadError:
             raise
-        except Exception as error:
-            raise _unreadable(path, error) from None
+        except (ValueError, TypeError, IndexError, OverflowError, UnicodeDecodeError):
+            count_skipped(skipped, topic, 'undecodable')      # a fast reader's surprise
     try:
         task_msg = columns.message('/ompr/task_reference')
         joints_msg = columns.message('/ompr/joint_reference')
@@ -401,4 +485,5 @@ def read_run(bag, *, fast=True):
         tool_velocity=tool_velocity, command_time=command_time,
         position_reference=position_reference, compensation=compensation,
         velocity_feedforward=velocity_feedforward, torque_feedforward=torque_feedforward,
-        error_time=error_time, error_world=error_world, error_magnitude=error_magnitude)
+        error_time=error_time, error_world=error_world, error_magnitude=error_magnitude,
+        skipped=skipped)

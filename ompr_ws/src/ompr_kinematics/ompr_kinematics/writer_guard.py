@@ -204,10 +204,20 @@ class GuardedSubscription(_waitable_base()):
         node.add_waitable(self)
 
     # -- rclpy Waitable interface
+    def __enter__(self):
+        # in use while an executor waits on it (the EventsExecutor holds its Waitables
+        # entered while their callbacks are registered): destroy() then waits for that
+        self.handle.__enter__()
+
+    def __exit__(self, t, v, tb):
+        self.handle.__exit__(t, v, tb)
+
     def is_ready(self, wait_set):
         return self._index is not None and wait_set.is_ready('subscription', self._index)
 
     def take_data(self):
+        if getattr(self, '_removed', False):
+            return None
         with self.handle:
             taken = self._taker.take(self._pointer)
         if taken is not None:
@@ -230,15 +240,15 @@ class GuardedSubscription(_waitable_base()):
             return self.handle.get_publisher_count()
 
     def destroy(self):
-        if self._taker is None:
+        if getattr(self, '_removed', False):
             return
         try:
             self._node.remove_waitable(self)
         except Exception:            # the node is being destroyed already
             pass
         self.handle.destroy_when_not_in_use()
-        self._taker.close()
-        self._taker = None
+        # the taker's buffer (1 kB) stays: an executor may still call take_data once
+        self._removed = True
 
 
 # ---------------------------------------------------------------------------- the policy
@@ -346,6 +356,12 @@ class GuardedInput:
         pinned writer, or of any writer while none is pinned; other writers' messages are
         dropped here."""
         state = self.topics.setdefault(topic, _Topic(topic))
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL and qos.depth < 100:
+            # a latched topic: every sample of a burst is taken and counted (a depth-1
+            # reader history would keep only the last of them)
+            qos = QoSProfile(history=qos.history, depth=100, reliability=qos.reliability,
+                             durability=qos.durability)
 
         def on_message(data, gid, state=state):
             pinned = state.pinned
@@ -467,6 +483,15 @@ class GuardedInput:
                     self._report(state, writer)
 
     def destroy(self):
+        """Publish the last status (it reaches the recorder, stopped after the nodes), then
+        remove the subscriptions and timers."""
+        if self._diagnostics is not None and self.node.context.ok():
+            from rclpy.duration import Duration
+            try:
+                self.publish_status()
+                self._diagnostics.wait_for_all_acked(Duration(seconds=0.5))
+            except Exception:                # the context is going down
+                pass
         for timer in (self._timer, self._diagnostics_timer):
             if timer is not None:
                 self.node.destroy_timer(timer)

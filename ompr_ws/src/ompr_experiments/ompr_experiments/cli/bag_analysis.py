@@ -13,7 +13,7 @@ import sys
 from ompr_experiments.bag_reader import BagReadError, read_run
 from ompr_experiments.cli.bag_export import export, export_arguments
 from ompr_experiments.cli.bag_warnings import (completeness_warnings, paper_warnings,
-                                               print_warnings)
+                                               print_warnings, skipped_warnings)
 from ompr_experiments.core import metrics, paper_results
 
 
@@ -29,11 +29,17 @@ def _fail(command, error):
     return 1
 
 
-def _read(command, bag):
+def _read(command, bag, warn=True):
+    """read_run of `bag`; the messages it skipped are a warning on stderr (report and
+    compare say so with their other warnings: warn=False)."""
     try:
-        return read_run(bag)
+        data = read_run(bag)
     except BagReadError as error:
         raise SystemExit(_fail(command, error))
+    if warn:
+        print_warnings(command, ['%s: %s' % (bag, text) for text in
+                                 skipped_warnings(data.skipped)])
+    return data
 
 
 # ------------------------------------------------------------------------------- report
@@ -90,12 +96,17 @@ def realtime_deadlines(bag):
         with open(mcap_file(bag), 'rb') as stream:
             for _, channel, message in make_reader(stream).iter_messages(
                     topics=['/diagnostics', '/ompr/fault']):
+                try:         # undecodable ones are skipped (counted by read_run's caller)
+                    decoded = deserialize_message(message.data, Fault if channel.topic ==
+                                                  '/ompr/fault' else DiagnosticArray)
+                except Exception:
+                    continue
                 if channel.topic == '/ompr/fault':
-                    fault = deserialize_message(message.data, Fault)
+                    fault = decoded
                     if fault.severity == Fault.SEVERITY_STOP and stop is None:
                         stop = fault
                     continue
-                for status in deserialize_message(message.data, DiagnosticArray).status:
+                for status in decoded.status:
                     if status.hardware_id == 'ompr_sim_plant':
                         values = {kv.key: kv.value for kv in status.values}
                         values['message'] = status.message
@@ -132,12 +143,14 @@ def deadline_line(d):
 
 
 def report(args):
-    data = _read('report', args.bag)
+    data = _read('report', args.bag, warn=False)
     m = metrics.run_metrics(data, os.path.abspath(args.bag))
     warnings = completeness_warnings(args.bag, data)
     print_warnings('report', warnings)
     if warnings:
         m['warnings'] = warnings
+    # per topic, the messages left out as undecodable / invalid (a stranger's)
+    m['skipped_messages'] = data.skipped
     deadlines = realtime_deadlines(args.bag) if data.run.get('mode') == 'realtime' else None
     if deadlines is not None:
         m['realtime'] = deadlines
@@ -145,6 +158,9 @@ def report(args):
         print(json.dumps(m, indent=2))
     elif args.brief:
         print('%s %s: %s' % (m['path'], m['strategy'], brief_line(m)))
+        if data.skipped:
+            from ompr_experiments.bag_reader import skipped_text
+            print('  skipped messages: %s' % skipped_text(data.skipped))
         if m.get('passes'):
             print('  %s' % passes_line(m))
         if deadlines is not None:
@@ -171,6 +187,9 @@ def report(args):
                       'max %.6f' % m['settle_max_contour_error_mm'])
         if deadlines is not None:
             print(deadline_line(deadlines))
+        if data.skipped:
+            from ompr_experiments.bag_reader import skipped_text
+            print('%-28s %s' % ('skipped_messages', skipped_text(data.skipped)))
     return 0
 
 
@@ -203,7 +222,7 @@ def compare(args):
         config = paper_results.load_paper_config(args.config or default_config_file())
     except paper_results.PaperConfigError as error:
         return _fail('compare', error)
-    runs = [_read('compare', bag) for bag in args.bags]
+    runs = [_read('compare', bag, warn=False) for bag in args.bags]
     entries = [metrics.run_metrics(run, os.path.abspath(bag))
                for run, bag in zip(runs, args.bags)]
     document = paper_results.results(entries, config['paper'])

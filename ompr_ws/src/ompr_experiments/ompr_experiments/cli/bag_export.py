@@ -191,9 +191,11 @@ class _Tables:
         self.counts[topic] = 0
 
 
-def export_bag(bag, out, topics=None):
+def export_bag(bag, out, topics=None, skipped_out=None):
     """Write one CSV per topic of `bag` (all, or `topics`) into `out`, reading the bag once
-    in log-time order; returns {topic: rows written}. ExportError naming the problem."""
+    in log-time order; returns {topic: rows written}. ExportError naming the problem.
+    Messages that do not decode as their topic's type are skipped, counted per topic in
+    `skipped_out` (a dict) when given."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from ompr_experiments.bag_reader import BagReadError, mcap_file
@@ -210,6 +212,7 @@ def export_bag(bag, out, topics=None):
     references = _reference_layouts()
     last = {}                                  # topic -> its last message (one-off layouts)
     classes = {}
+    skipped = {}                               # topic -> undecodable messages left out
     with contextlib.ExitStack() as files:
         tables = _Tables(out, files)
         try:
@@ -220,7 +223,11 @@ def export_bag(bag, out, topics=None):
                 type_name = schema.name if schema is not None else ''
                 if topic not in classes:
                     classes[topic] = (type_name, message_class(type_name))
-                message = deserialize_message(record.data, classes[topic][1])
+                try:
+                    message = deserialize_message(record.data, classes[topic][1])
+                except Exception:              # bytes that are no message of the topic's type
+                    skipped[topic] = skipped.get(topic, 0) + 1
+                    continue
                 if topic in references or type_name == 'nav_msgs/msg/Path':
                     last[topic] = message
                 elif type_name == 'visualization_msgs/msg/MarkerArray':
@@ -235,10 +242,12 @@ def export_bag(bag, out, topics=None):
                     tables.write(topic, [row], record.log_time)
         except ExportError as error:
             raise ExportError('%s (the CSV files in %s are incomplete)' % (error, out)) from None
-        except Exception as error:  # the mcap reader and the deserializer raise many types
-            raise ExportError('cannot read %s: %s (a killed recording? try `bag_tool repair`; '
-                              'the CSV files in %s are incomplete)' % (path, error, out)) \
-                from None
+        except Exception as error:  # the mcap reader raises many types
+            from ompr_experiments.core.repair import mcap_is_complete
+            advice = '' if mcap_is_complete(path) else \
+                'the file has no MCAP summary: a killed recording? try `bag_tool repair`; '
+            raise ExportError('cannot read %s: %s (%sthe CSV files in %s are incomplete)'
+                              % (path, error, advice, out)) from None
         for topic, message in last.items():
             rows = references[topic](message) if topic in references else _pose_rows(message)
             tables.write(topic, rows)
@@ -248,16 +257,22 @@ def export_bag(bag, out, topics=None):
     missing = sorted((wanted or set()) - set(tables.counts))
     if missing:
         raise ExportError('the bag has no message on %s' % ', '.join(missing))
+    if skipped_out is not None:
+        skipped_out.update(skipped)
     return tables.counts
 
 
 def export(args):
     import sys
+    skipped = {}
     try:
-        counts = export_bag(args.bag, args.out, args.topics)
+        counts = export_bag(args.bag, args.out, args.topics, skipped_out=skipped)
     except ExportError as error:
         print('bag_tool export: error: %s' % error, file=sys.stderr)
         return 1
     for topic in sorted(counts):
         print('%s: %d rows -> %s' % (topic, counts[topic], csv_name(args.out, topic)))
+    for topic, count in sorted(skipped.items()):
+        print('bag_tool export: warning: %s: %d undecodable message(s) skipped (not of the '
+              "topic's type)" % (topic, count), file=sys.stderr)
     return 0

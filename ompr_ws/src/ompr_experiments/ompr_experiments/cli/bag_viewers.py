@@ -88,6 +88,9 @@ def html_report(args):
             run = read_run(bag)
         except BagReadError as error:
             return _fail('html', error)
+        from ompr_experiments.cli.bag_warnings import print_warnings, skipped_warnings
+        print_warnings('html', ['%s: %s' % (bag, text) for text in
+                                skipped_warnings(run.skipped)])
         runs.append(run)
         entries.append(metrics.run_metrics(run, os.path.abspath(bag)))
     page, figures = report.build_report(runs, entries, config['paper'], title=args.title,

@@ -5,7 +5,9 @@
   the last complete chunk are lost), an MCAP file without summary or a bag without
   metadata.yaml (a recording that never closed), the plant's states ending before the
   run's last step (the run was interrupted or a node failed: the servo_plant's rule, the
-  last state is K = ceil((reference duration + settle_time) / T)), faults on /ompr/fault.
+  last state is K = ceil((reference duration + settle_time) / T)), faults on /ompr/fault,
+  messages skipped as undecodable or invalid (a stranger's on the graph's topics, counted
+  per topic: `RunData.skipped`).
 - `paper_warnings(runs, config)`: runs set beside the paper's figures that are not the
   paper's experiment (another duration, time scaling or geometry than the experiment
   matrix's, config/paper_experiments.yaml), or runs of one path with different durations.
@@ -83,11 +85,22 @@ def _end_warnings(data):
     return []
 
 
-def _fault_warnings(bag):
+def skipped_warnings(skipped):
+    """The messages a reader left out, per topic ([] when none)."""
+    from ompr_experiments.bag_reader import skipped_text
+    if not skipped:
+        return []
+    total = sum(sum(counts.values()) for counts in skipped.values())
+    return ['%d message(s) skipped, not the graph\'s own (undecodable: not of the topic\'s '
+            'type; invalid: non-finite values, wrong sizes or names): %s; the figures use '
+            'the rest' % (total, skipped_text(skipped))]
+
+
+def _fault_warnings(bag, skipped=None):
     from ompr_experiments.bag_reader import BagReadError, iter_messages
     out = []
     try:
-        for _, _, fault in iter_messages(bag, ['/ompr/fault']):
+        for _, _, fault in iter_messages(bag, ['/ompr/fault'], skipped):
             out.append('fault %s from %s at step %d (severity %d): %s'
                        % (fault.code, fault.node, fault.step_index, fault.severity,
                           fault.message))
@@ -99,8 +112,11 @@ def _fault_warnings(bag):
 def completeness_warnings(bag, data):
     """Texts saying why `bag` (read as `data`, a RunData) may not hold a whole run; []
     for a complete run."""
+    skipped = {topic: dict(counts) for topic, counts in (data.skipped or {}).items()}
+    faults = _fault_warnings(bag, skipped)
+    data.skipped = skipped
     return (_metadata_warnings(bag) + _summary_warnings(bag) + _end_warnings(data)
-            + _fault_warnings(bag))
+            + faults + skipped_warnings(skipped))
 
 
 def _matrix_parameters(path, config):

@@ -35,6 +35,8 @@ class RunData:
     error_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     error_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     error_magnitude: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # messages of the bag left out: {topic: {'undecodable': n, 'invalid': n}} (bag_reader)
+    skipped: dict = field(default_factory=dict)
 
     @property
     def strategy(self):

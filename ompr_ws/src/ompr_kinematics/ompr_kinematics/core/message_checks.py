@@ -138,7 +138,10 @@ def _floats(topic, field, values, count=None, what=None):
 
 
 def _within_bounds(topic, field, q, bounds, names=AXIS_NAMES, index_of=None):
-    """q (K, 5) or (5,) within bounds; the first offending sample named."""
+    """q (K, 5) or (5,) within bounds (bounds.low None: no limits); the first offending
+    sample named."""
+    if bounds.low is None:
+        return
     q2 = q.reshape(-1, 5)
     bad = (q2 < bounds.low) | (q2 > bounds.high)
     if bad.any():
