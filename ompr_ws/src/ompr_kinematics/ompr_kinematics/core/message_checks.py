@@ -45,7 +45,7 @@ class MessageProblem(ValueError):
     def __init__(self, topic, field, value, limit):
         self.topic = topic
         self.field = field
-        self.value = value
+        self.value = value if isinstance(value, str) else str(value)
         self.limit = limit
         super().__init__('%s: %s = %s: %s' % (topic, field, value, limit))
 
