@@ -73,9 +73,10 @@ def test_a_failing_strategy_is_contained(ros_context, spin_until, failing):
     try:
         reference_pub.publish(joint_samples_to_msg(REFERENCE))
         assert spin_until(executor, lambda: plant.done, 120.0), 'the run did not end'
-        assert spin_until(executor, lambda: any(f.code == 'strategy_error' for f in faults)
-                          and states and states[-1].header.stamp.nanosec
-                          == plant.final_step * 1_000_000 % 1_000_000_000, 10.0)
+        assert spin_until(executor, lambda: {'strategy_error', 'hold_commanded'}
+                          <= {f.code for f in faults} and states
+                          and states[-1].header.stamp.nanosec
+                          == plant.k * 1_000_000 % 1_000_000_000, 10.0)
     finally:
         executor.shutdown()
         for node in (plant, controller, peer):
@@ -93,5 +94,7 @@ def test_a_failing_strategy_is_contained(ros_context, spin_until, failing):
     assert all(by_step[k] == ServoCommand.MODE_RUN for k in range(FAIL_AT))
     assert all(mode == ServoCommand.MODE_HOLD for k, mode in by_step.items() if k >= FAIL_AT)
     assert plant.stats['rejected'] == 0
-    assert plant.k == plant.final_step                  # the plant held to the end
+    stop = next(f for f in faults if f.code == 'hold_commanded')   # the plant stopped
+    assert stop.node == 'servo_plant' and plant.exit_code == 1
+    assert plant.k > FAIL_AT                            # braked to rest, then stopped
     assert np.abs(np.asarray(states[-1].velocity)[:3]).max() < 1e-4   # braked to rest

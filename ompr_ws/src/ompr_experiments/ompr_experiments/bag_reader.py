@@ -387,11 +387,7 @@ class _RunColumns:
         if not sec.size:
             raise BagReadError('bag %s has no /joint_states' % self.bag)
         keep = _first(self.state_log, _keys(sec, nsec))
-        names = self.names[self.state_names[keep[0]]]
-        missing = [n for n in AXIS_NAMES if n not in names]
-        if missing:
-            raise BagReadError('bag %s: /joint_states names %s lack %s'
-                               % (self.bag, list(names), ', '.join(missing)))
+        names = self.names[self.state_names[keep[0]]]       # add_state kept AXIS_NAMES only
         order = [names.index(n) for n in AXIS_NAMES]
         short = [w for w in self.state_widths if w <= max(order)]
         if short:
@@ -474,7 +470,15 @@ def read_run(bag, *, fast=True):
     run = run_description({'/ompr/run_description': [(0, description)]}
                           if description is not None else {})
     run.setdefault('path', task.path_name)
-    time, position, velocity, effort = columns.states()
+    try:
+        time, position, velocity, effort = columns.states()
+    except BagReadError as error:
+        if '/joint_states' not in skipped:
+            raise
+        raise BagReadError('%s it can use (%s skipped: a state names the five axes %s, with '
+                           'finite positions and velocities)' % (
+                               error, skipped_text({'/joint_states': skipped['/joint_states']}),
+                               ', '.join(AXIS_NAMES))) from None
     tool_time, tool_position, tool_velocity = columns.tool()
     command_time, position_reference, compensation, velocity_feedforward, \
         torque_feedforward = columns.commands()
