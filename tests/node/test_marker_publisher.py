@@ -155,6 +155,31 @@ def test_a_state_whose_error_never_comes_is_drawn_without_it(ros_context, spin_u
     assert 'unknown' in [m for m in array.markers if m.ns == 'legend'][0].text
 
 
+def test_with_wait_for_recorder_states_are_taken_once_both_outputs_are_recorded(
+        ros_context, spin_until):
+    """The plant starts once /joint_states has its subscribers: with wait_for_recorder the
+    marker publisher is not one of them before a recorder has matched both its outputs, so
+    no scene of the first states is published to nobody."""
+    node = MarkerPublisher(context=ros_context, parameter_overrides=[
+        Parameter('wait_for_recorder', value=True)])
+    peer = rclpy.create_node('marker_test_plant', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(peer)
+    try:
+        states = peer.create_publisher(JointState, '/joint_states', STREAM)
+        assert not spin_until(executor, lambda: states.get_subscription_count(), 1.0)
+        peer.create_subscription(MarkerArray, '/ompr/markers', lambda _: None, STREAM)
+        assert not spin_until(executor, lambda: states.get_subscription_count(), 1.0)
+        peer.create_subscription(Vector3Stamped, '/ompr/velocity_error', lambda _: None,
+                                 STREAM)
+        assert spin_until(executor, lambda: states.get_subscription_count() == 1, 10.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
+
+
 @pytest.mark.parametrize('name, value, text', [('rate', 0.0, 'rate'),
                                                ('error_gain', -5.0, 'error_gain'),
                                                ('robot_file', '/no/such/robot.yaml',

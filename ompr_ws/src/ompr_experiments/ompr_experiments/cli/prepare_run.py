@@ -385,7 +385,7 @@ def prepare(options):
                             seed=int(options.seed), expected_subscribers=3),
         'contour_controller': dict(robot, gains_file=gains_file, strategy=options.strategy,
                                    control_rate=float(options.rate), wait_for_recorder=True),
-        'marker_publisher': dict(robot),
+        'marker_publisher': dict(robot, wait_for_recorder=True),
         # Log times in sim time (the plant's /clock), so a bag replays at the simulated
         # rate; the other nodes work on step indices and need no clock subscription.
         'recorder': dict(robot, use_sim_time=True, output=out, strategy=options.strategy,

@@ -83,6 +83,9 @@ PARAMETERS = ParameterTable(NODE_NAME, [
           range=(2, 100000)),
     Param('nice', 5, 'Scheduling niceness of every thread of the process (Linux): the plant '
           'and the controller run first on a busy CPU; 0 leaves it as started', range=(0, 19)),
+    Param('wait_for_recorder', False, 'Subscribe to /joint_states only once a recorder '
+          'subscribes to both output topics (the plant, waiting for its subscribers, then '
+          'starts after it, and the bag holds the scene from the first state on)'),
 ])
 PARAMETER_NAMES = PARAMETERS.names
 
@@ -130,17 +133,41 @@ class MarkerPublisher(Node):
                                                VIEWER_QOS)
         self.inputs = GuardedInput(self, 'reject', self._on_foreign_writer)
         self.inputs.publish_diagnostics('ompr_experiments', period=1.0)
-        self.inputs.subscribe(JointState, '/joint_states', STATE_QOS, self._on_state)
         self.inputs.subscribe(ContourError, '/ompr/contour_error', STATE_QOS, self._on_error)
         self.inputs.subscribe(TaskReference, '/ompr/task_reference', LATCHED, self._on_task)
         self.create_timer(_PENDING_TIMEOUT / 2, self._flush_pending,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._state_subscription = None
+        self._recorder_wait = None
+        if values['wait_for_recorder']:
+            self._recorder_wait = self.create_timer(
+                0.02, self._subscribe_states, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._subscribe_states()
         self.get_logger().info(
             'publishing %s and %s at %g Hz of sim time (robot %s, error arrow x%g, colours '
             '0..%g mm)' % (MARKER_TOPIC, VELOCITY_ERROR_TOPIC, options.rate, robot.model.source,
                            options.error_gain, options.color_range * 1e3))
 
     # ----------------------------------------------------------------- callbacks
+    def _subscribe_states(self):
+        """Subscribe to /joint_states (with wait_for_recorder: once the recorder has
+        matched both output topics; the plant counts this subscriber before it starts)."""
+        if self._recorder_wait is not None:
+            markers, velocity = (self._markers.get_subscription_count(),
+                                 self._velocity.get_subscription_count())
+            if markers < 1 or velocity < 1:
+                self.get_logger().info(
+                    'waiting for the recorder (%d subscriber(s) of %s, %d of %s) before '
+                    'subscribing to /joint_states' % (markers, MARKER_TOPIC, velocity,
+                                                      VELOCITY_ERROR_TOPIC),
+                    throttle_duration_sec=2.0)
+                return
+            self.destroy_timer(self._recorder_wait)
+            self._recorder_wait = None
+        self._state_subscription = self.inputs.subscribe(JointState, '/joint_states',
+                                                         STATE_QOS, self._on_state)
+
     def destroy_node(self):
         inputs = getattr(self, 'inputs', None)
         if inputs is not None:
