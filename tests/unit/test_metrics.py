@@ -11,7 +11,8 @@ from ompr_experiments.core.run_data import RunData
 
 def _run(task, position, velocity, time):
     zeros = np.zeros((time.size, 5))
-    return RunData(run={'path': task.path_name, 'strategy': 'pid'}, task=task, joints=None,
+    return RunData(run={'path': task.path_name, 'strategy': 'pid', 'control_rate': 1000.0},
+                   task=task, joints=None,
                    time=time, position=zeros, velocity=zeros, effort=zeros, tool_time=time,
                    tool_position=position, tool_velocity=velocity)
 
@@ -28,7 +29,10 @@ def test_radial_and_vertical_offsets_on_the_arc():
     dv = np.zeros_like(velocity)
     dv[:, 0] = 2e-5 * np.cos(time)                        # 0.02 mm/s in X
     dv[:, 1] = -3e-5                                      # 0.03 mm/s in Y
-    m = run_metrics(_run(task, actual, velocity + dv, time))
+    # a recorded twist is the mean over the period ending at its stamp (P19)
+    mean = (reference - reference_at(task, time - 0.001)[0]) / 0.001
+    mean[0] = velocity[0]
+    m = run_metrics(_run(task, actual, mean + dv, time))
     assert m['max_contour_error_mm'] == pytest.approx(offset.max() * 1e3, rel=1e-6)
     assert m['rms_contour_error_mm'] == pytest.approx(np.sqrt(np.mean(offset ** 2)) * 1e3,
                                                       rel=1e-6)

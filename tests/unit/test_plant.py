@@ -195,12 +195,16 @@ def test_encoder_quantisation(robot, centre_pose):
     q0, _, _ = centre_pose
     res = np.array([1e-6, 2e-6, 5e-7, 1e-4, 1e-4])
     plant = ServoPlant(robot, PlantOptions(encoder_resolution=res, tool_pose=False))
-    plant.reset(q0)
+    previous = plant.reset(q0)
     for s in _run(plant, q0, 20):
         counts = s.position / res
         assert np.allclose(counts, np.round(counts), rtol=0, atol=1e-6)
         assert np.all(np.abs(s.position - s.true_position) <= 0.5 * res * (1 + 1e-9))
-        assert np.all(np.abs(s.velocity - s.true_velocity) <= 0.5 * res / plant.T * (1 + 1e-9))
+        # the encoder's speed: counts per period (P19), within one count of the true mean
+        assert np.array_equal(s.velocity, (s.position - previous.position) / plant.T)
+        true_mean = (s.true_position - previous.true_position) / plant.T
+        assert np.all(np.abs(s.velocity - true_mean) <= res / plant.T * (1 + 1e-9))
+        previous = s
 
 
 def test_bad_commands_are_refused_and_change_nothing(robot, centre_pose):
@@ -270,14 +274,22 @@ def test_tool_pose_is_the_forward_kinematics_of_the_true_state(robot, machine, c
     assert np.allclose(state.tool_axis, [0.0, 0.0, 1.0], atol=1e-9)
     assert np.allclose(state.tool_rotation[:, 2], state.tool_axis, atol=1e-12)
     states = _run(plant, q0, 40)
-    for s in states[-3:]:
+    from scipy.spatial.transform import Rotation
+    for before, s in zip(states[-4:], states[-3:]):
         pose = machine.forward(s.true_position)
         assert np.allclose(s.tool_position, pose.position, atol=1e-12)
-        vel = machine.tool_velocity(s.true_position, s.true_velocity)
-        assert np.allclose(s.tool_velocity, vel.velocity, atol=1e-12)
-    # the tool velocity agrees with the difference of tool positions
-    d = (states[-1].tool_position - states[-3].tool_position) / (2 * plant.T)
-    assert np.allclose(states[-2].tool_velocity, d, atol=1e-3 * np.abs(d).max())
+        # the twist is the tool's mean over the period (P19): the pose change over T
+        assert np.allclose(s.tool_velocity, (s.tool_position - before.tool_position) / plant.T,
+                           rtol=0, atol=1e-12)
+        turn = Rotation.from_matrix(s.tool_rotation @ before.tool_rotation.T).as_rotvec()
+        assert np.allclose(s.tool_angular_velocity, turn / plant.T, rtol=0, atol=1e-9)
+        # ... which is the instantaneous velocity at mid-period to second order
+        mid = [machine.tool_velocity(x.true_position, x.true_velocity) for x in (before, s)]
+        v_mid = 0.5 * (mid[0].velocity + mid[1].velocity)
+        w_mid = 0.5 * (mid[0].angular_velocity + mid[1].angular_velocity)
+        assert np.allclose(s.tool_velocity, v_mid, rtol=0, atol=1e-3 * np.abs(v_mid).max())
+        assert np.allclose(s.tool_angular_velocity, w_mid, rtol=0,
+                           atol=1e-3 * np.abs(w_mid).max())
 
 
 def test_step_fills_a_given_state_in_place(robot, centre_pose):

@@ -108,9 +108,10 @@ def _reference_parameters(data, path, reference, mask):
 
 
 def velocity_errors(data):
-    """True minus reference tool velocity (K, 3), m/s, world."""
-    _, reference_velocity = reference_at(data.task, data.tool_time)
-    return data.tool_velocity - reference_velocity
+    """True minus reference tool velocity (K, 3), m/s, world: the recorded twist (a mean over
+    its period, P19) against the reference's mean over the same period."""
+    from .velocity_metrics import tool_velocity_errors     # fidelity: the period-mean hook
+    return tool_velocity_errors(data)
 
 
 def _figures(in_plane, spatial, dv):

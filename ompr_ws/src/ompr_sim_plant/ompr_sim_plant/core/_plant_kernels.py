@@ -29,7 +29,7 @@ from ._servo_kernels import INTS, WORK, arena_matrix, arena_vector, bank_period
 from .plant_io import N_AXES
 
 __all__ = ['PLANT', 'PLANT_NAMES', 'PLANT_ARRAYS', 'command_kernel', 'load_map_kernel',
-           'output_kernel', 'period_kernel', 'P_OK', 'P_FORWARD', 'P_JACOBIAN', 'P_COMMAND',
+           'output_kernel', 'measure_kernel', 'period_kernel', 'PREVIOUS_SIZE', 'P_OK', 'P_FORWARD', 'P_JACOBIAN', 'P_COMMAND',
            'P_LOAD_MAP', 'P_FOLD']
 
 _STAMP = source_stamp(_fast, _servo_kernels, plant_io)
@@ -45,7 +45,9 @@ PLANT_ARRAYS = (('r2', (3,)), ('r2dot', (3,)), ('J', (3, 3)), ('Jinv', (3, 3)),
                 ('fv', (N_AXES,)), ('refl_damping', (N_AXES,)), ('refl_inertia', (N_AXES,)),
                 ('axis_mass', (N_AXES,)), ('cmd', (4, N_AXES)), ('par', (_fast.PAR_SIZE,)),
                 ('geometry', (_fast.GEOMETRY_SIZE,)), ('dynamics_work', (_fast.WORK_SIZE,)),
-                ('wdot', (3,)))
+                ('wdot', (3,)), ('compliance', (N_AXES,)), ('calibration', (N_AXES,)),
+                ('quantum', (N_AXES,)), ('previous', (N_AXES + 12,)))
+PREVIOUS_SIZE = N_AXES + 12     # measured positions, tool position, tool rotation (row major)
 PLANT_NAMES = tuple(name for name, _ in PLANT_ARRAYS)
 PLANT = namedtuple('PlantArrays', PLANT_NAMES)(*range(len(PLANT_NAMES)))
 
@@ -164,9 +166,10 @@ def _make_output(stamp):
     @kernel
     def output(plant, plant_header, xq, xv, xi, sat, sat_before, position, velocity,
                true_position, true_velocity, effort, current, saturated, platform_position,
-               platform_velocity):
-        """ServoPlant._output without the measurement options and the tool pose: the state
-        at the end of the period from the bank's positions, velocities and currents."""
+               platform_velocity, load_position):
+        """ServoPlant._output without the measurement and the tool pose: the state at the
+        end of the period from the bank's positions, velocities and currents, and the axes
+        after the transmission's deflection (P17)."""
         if len(stamp) == 0:                  # never: uses the cell (the cache key)
             return
         n = xq.shape[0]
@@ -202,8 +205,11 @@ def _make_output(stamp):
             vdot[i] = Minv[i, 0] * y0 + Minv[i, 1] * y1 + Minv[i, 2] * y2
         for a in range(3, n):
             vdot[a] = (vdot[a] - (fc[a] + dist[a])) / mass[a]
+        compliance = arena_vector(plant, plant_header, PLANT.compliance)
+        calibration = arena_vector(plant, plant_header, PLANT.calibration)
         for a in range(n):
             effort[a] = (kf[a] * xi[a] - rdamp[a] * xv[a]) - rinert[a] * vdot[a]
+            load_position[a] = xq[a] - compliance[a] * (effort[a] - calibration[a])
         r2 = arena_vector(plant, plant_header, PLANT.r2)
         Jinv = arena_matrix(plant, plant_header, PLANT.Jinv)
         for i in range(3):
@@ -216,6 +222,62 @@ def _make_output(stamp):
 output_kernel = _make_output(_STAMP)
 
 
+@kernel
+def _row_dot(rotation, i, flat, start):
+    """rotation[i] . flat[start:start + 3]."""
+    return rotation[i, 0] * flat[start] + rotation[i, 1] * flat[start + 1] + \
+        rotation[i, 2] * flat[start + 2]
+
+
+@kernel
+def measure_kernel(previous, quantum, dt, start, with_tool, true_position, true_velocity,
+                   position, velocity, tool_position, tool_rotation, tool_velocity,
+                   tool_angular_velocity):
+    """ServoPlant._period_means: what the encoders and the tool's pose give over the period
+    that ends now (P19). Position: the drive's position, rounded to the encoder count
+    (quantum 0: exact); velocity: (position - previous position) / dt; tool velocity:
+    (S - S_previous) / dt; tool angular velocity: the rotation vector of R R_previous^T
+    over dt (world frame; exact for a constant rate). `start` (a reset): no previous
+    sample, the velocities stay the instantaneous ones. `previous` (PREVIOUS_SIZE) keeps
+    this sample for the next period."""
+    n = position.shape[0]
+    for a in range(n):
+        p = true_position[a]
+        if quantum[a] > 0.0:
+            p = math.floor(p / quantum[a] + 0.5) * quantum[a]
+        if start:
+            velocity[a] = true_velocity[a]
+        else:
+            velocity[a] = (p - previous[a]) / dt
+        position[a] = p
+        previous[a] = p
+    if not with_tool:
+        return
+    if not start:
+        for i in range(3):
+            tool_velocity[i] = (tool_position[i] - previous[n + i]) / dt
+        base = n + 3                  # R_previous, row major: R_previous[j, k] at base + 3 j + k
+        # D = R R_previous^T: D[i, j] = row i of R . row j of R_previous
+        wx = 0.5 * (_row_dot(tool_rotation, 2, previous, base + 3)
+                    - _row_dot(tool_rotation, 1, previous, base + 6))
+        wy = 0.5 * (_row_dot(tool_rotation, 0, previous, base + 6)
+                    - _row_dot(tool_rotation, 2, previous, base))
+        wz = 0.5 * (_row_dot(tool_rotation, 1, previous, base)
+                    - _row_dot(tool_rotation, 0, previous, base + 3))
+        sine = math.sqrt(wx * wx + wy * wy + wz * wz)
+        cosine = 0.5 * (_row_dot(tool_rotation, 0, previous, base)
+                        + _row_dot(tool_rotation, 1, previous, base + 3)
+                        + _row_dot(tool_rotation, 2, previous, base + 6) - 1.0)
+        factor = math.atan2(sine, cosine) / sine if sine > 1e-300 else 1.0
+        tool_angular_velocity[0] = wx * factor / dt
+        tool_angular_velocity[1] = wy * factor / dt
+        tool_angular_velocity[2] = wz * factor / dt
+    for i in range(3):
+        previous[n + i] = tool_position[i]
+        for j in range(3):
+            previous[n + 3 + 3 * i + j] = tool_rotation[i, j]
+
+
 def _make_period(stamp):
     @kernel
     def period(plant, plant_header, consts, consts_header, work, work_header, ints,
@@ -223,10 +285,11 @@ def _make_period(stamp):
                steps, scale, dt, with_tool, any_mode, s_position, s_velocity,
                s_true_position, s_true_velocity, s_effort, s_current, s_saturated,
                s_platform_position, s_platform_velocity, s_tool_position, s_tool_axis,
-               s_tool_rotation, s_tool_velocity, s_tool_angular_velocity):
-        """ServoPlant._step_fast for dynamics_update 'period' in one call: command_kernel,
-        the dynamics (full) or the reuse of the last ones, load_map_kernel, bank_period,
-        forward_tool_kernel and output_kernel on the same arrays in the same order.
+               s_tool_rotation, s_tool_velocity, s_tool_angular_velocity, s_load_position):
+        """ServoPlant._step_fast for dynamics_update 'period' and a rigid transmission in
+        one call: command_kernel, the dynamics (full) or the reuse of the last ones,
+        load_map_kernel, bank_period, forward_tool_kernel, output_kernel and
+        measure_kernel on the same arrays in the same order.
         Returns (status P_*, any_mode, iterations, residual)."""
         if len(stamp) == 0:                  # never: uses the cell (the cache key)
             return P_COMMAND, any_mode, 0, 0.0
@@ -275,7 +338,12 @@ def _make_period(stamp):
             return P_FORWARD if status == 1 else P_JACOBIAN, any_mode, iterations, residual
         output_kernel(plant, plant_header, q, v, cur, sat, sat_before, s_position, s_velocity,
                       s_true_position, s_true_velocity, s_effort, s_current, s_saturated,
-                      s_platform_position, s_platform_velocity)
+                      s_platform_position, s_platform_velocity, s_load_position)
+        measure_kernel(arena_vector(plant, plant_header, PLANT.previous),
+                       arena_vector(plant, plant_header, PLANT.quantum), dt, False, with_tool,
+                       s_true_position, s_true_velocity, s_position, s_velocity,
+                       s_tool_position, s_tool_rotation, s_tool_velocity,
+                       s_tool_angular_velocity)
         return P_OK, any_mode, iterations, residual
 
     return period

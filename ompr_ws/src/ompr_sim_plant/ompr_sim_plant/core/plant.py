@@ -41,6 +41,7 @@ ServoPlant(..., fast=False) selects the numpy path; a custom `kinematics` object
 on it.
 """
 
+import collections
 import math
 
 import numpy as np
@@ -48,7 +49,7 @@ import numpy as np
 from ompr_kinematics.core.fast import inv3
 from ompr_kinematics.core.jit import HAVE_JIT
 
-from ._plant_kernels import PLANT_ARRAYS, PLANT_NAMES, period_kernel
+from ._plant_kernels import PLANT_ARRAYS, PLANT_NAMES, PREVIOUS_SIZE, period_kernel
 from .arena import Arena
 from .plant_fast import CompiledStep
 from .plant_io import (MODE_HOLD, MODE_RUN, N_AXES, N_LEGS, STATE_IMAGE, CommandError,
@@ -82,6 +83,20 @@ class _Kinematics:
 
     def leg_space_terms(self, r2, r2dot):
         return self.dynamics.leg_space_terms(r2, r2dot)
+
+    def centre_pose(self):
+        """(q, r2) with the tool at the mirror centre (world (0, 0, mirror_plane_z)),
+        spindle axis w = +Z, at rest: the pose the prototype is calibrated at (P17)."""
+        from ompr_kinematics.core.samples import TaskSamples
+        z = float(self.robot.frames.mirror_plane_z)
+        one = np.ones((1, 1))
+        task = TaskSamples(time=np.zeros(1), position=np.array([[0.0, 0.0, z]]),
+                           velocity=np.zeros((1, 3)), acceleration=np.zeros((1, 3)),
+                           tangent=one * [1.0, 0.0, 0.0], normal=one * [0.0, 1.0, 0.0],
+                           binormal=one * [0.0, 0.0, 1.0], curvature_radius=np.full(1, np.inf),
+                           surface_normal=one * [0.0, 0.0, 1.0])
+        joints = self.machine.inverse_solution(task)
+        return joints.position[0], joints.platform_position[0]
 
     def tool(self, q, qdot, r2, state):
         """Fill the tool pose and velocity of `state` (world frame) from the true q, qdot."""
@@ -163,9 +178,11 @@ class ServoPlant(CompiledStep):
         self._random_disturb = bool(np.any(o.disturbance_std > 0))
         self._sine = bool(np.any(o.disturbance_amplitude > 0))
         self._quantise = bool(np.any(o.encoder_resolution > 0))
-        self._res = np.where(o.encoder_resolution > 0, o.encoder_resolution, 1.0)
-        self._vres = self._res / self.T
+        self._arena.views['quantum'][:] = o.encoder_resolution
         self._dist_varies = self._random_disturb or self._sine
+        self._set_transmission()
+        self._latency = o.command_latency
+        self._queue = collections.deque()
         self.is_reset = False
         self._init_compiled_step(
             (HAVE_JIT if fast is None else bool(fast)) and isinstance(self.kin, _Kinematics))
@@ -176,7 +193,9 @@ class ServoPlant(CompiledStep):
                          ('_hconst', 'hconst'), ('_dist', 'dist'), ('_fc', 'fc'),
                          ('_Mraw', 'Mraw'), ('_Craw', 'Craw'), ('_Graw', 'Graw'),
                          ('_cmd', 'cmd'), ('_par', 'par'), ('_geometry', 'geometry'),
-                         ('_dynamics_work', 'dynamics_work'), ('_wdot', 'wdot'))
+                         ('_dynamics_work', 'dynamics_work'), ('_wdot', 'wdot'),
+                         ('_compliance', 'compliance'), ('_calibration', 'calibration'),
+                         ('_previous', 'previous'))
 
     def _bind_views(self):
         for attribute, name in self._ARENA_ATTRIBUTES:
@@ -201,6 +220,25 @@ class ServoPlant(CompiledStep):
             self._warm_up()         # a fresh process: close the fused kernel (_warm_up)
 
     # ------------------------------------------------------------------ setup
+    def _set_transmission(self):
+        """The elastic transmission (P17): compliance c = 1 / stiffness per axis (m/N,
+        rad/(N*m); 0: rigid) and the calibration effort F_cal, the static effort with the
+        tool at the mirror centre at rest (G_q x mass_scale for the legs, eq. 25; no
+        gravity torque on the heads, P9), at which the machine's geometry is calibrated."""
+        k = self.options.transmission_stiffness
+        self._compliance[:] = np.where(k > 0.0, 1.0 / np.where(k > 0.0, k, 1.0), 0.0)
+        self._compliant = bool(np.any(k > 0.0))
+        self._calibration[:] = 0.0
+        if self._compliant:
+            _, r2 = self.kin.centre_pose()
+            _, _, G = self.kin.leg_space_terms(np.asarray(r2, dtype=float), np.zeros(3))
+            self._calibration[:N_LEGS] = np.asarray(G) * self.mass_scale
+
+    @property
+    def calibration_effort(self):
+        """F_cal (5,), N and N*m: the effort at which the deflection is zero (P17)."""
+        return self._calibration.copy()
+
     def _check_friction_step(self):
         """The Coulomb friction is explicit (Heun): its slope F_c / v_s at v = 0 over the
         lightest inertia an axis can see (legs: the reflected rotor alone, M_q being positive
@@ -281,6 +319,7 @@ class ServoPlant(CompiledStep):
         Mq, _, _ = self.kin.leg_space_terms(self._r2, self._r2dot)
         self._build_bank(np.diag(Mq) * self.mass_scale)
         self._step_index = 0
+        self._queue.clear()
         self._latched_brake = False
         self._bank.brake = False
         self._prepared_brake = False
@@ -300,7 +339,7 @@ class ServoPlant(CompiledStep):
         self._sat_before[:] = 0
         self.is_reset = True
         self.state = PlantState()
-        self._output(self.state)
+        self._output(self.state, start=True)
         return self.state.copy()
 
     # ------------------------------------------------------------------ pieces
@@ -404,6 +443,24 @@ class ServoPlant(CompiledStep):
             raise CommandError('unknown mode %r' % (command.mode,))
         return cmd
 
+    def _delayed(self, command):
+        """The command the drives apply now with `command_latency` d (P18): the one that
+        arrived d periods ago, the first one until d have arrived (a hold or a missing
+        command travels the same way). Raises CommandError for a bad one, changing nothing."""
+        entry = None
+        if command is not None and command.mode != MODE_HOLD:
+            cmd = self._load_command(command)
+            entry = (cmd.copy(), command.mode, command.step_index)
+        queue = self._queue
+        queue.append(entry)
+        entry = queue.popleft() if len(queue) > self._latency else queue[0]
+        if entry is None:
+            return None
+        cmd, mode, index = entry
+        return PlantCommand(position_reference=cmd[0], compensation=cmd[1],
+                            velocity_feedforward=cmd[2], torque_feedforward=cmd[3], mode=mode,
+                            step_index=index)
+
     def check_command(self, command):
         """Raise CommandError unless the command has 5 finite values in each field."""
         self._load_command(command)
@@ -433,6 +490,8 @@ class ServoPlant(CompiledStep):
         """
         if not self.is_reset:
             raise RuntimeError('ServoPlant.step before reset()')
+        if self._latency:
+            command = self._delayed(command)
         if self._awaiting_first_command and command is not None and \
                 command.mode == MODE_RUN and not self._latched_brake:
             cmd = self._load_command(command)
@@ -497,17 +556,43 @@ class ServoPlant(CompiledStep):
         self.state = target
         return target
 
-    def _measure(self, s):
-        """The measurement options: encoder quantisation and noise on position/velocity."""
-        bank = self._bank
-        o = self.options
+    def _period_means(self, s, start=False):
+        """P19: the encoder's position (rounded to its count) and its mean velocity over the
+        period that ends now, (position - previous) / T; the tool's mean linear and angular
+        velocity over the period from its pose change (angular: the rotation vector of
+        R R_previous^T over T, world frame). At a reset (start) the instantaneous
+        velocities stay. The numpy reference of _plant_kernels.measure_kernel."""
+        prev = self._previous
+        n = N_AXES
+        res = self.options.encoder_resolution
+        p = s.true_position.copy()
+        quantised = res > 0.0
         if self._quantise:
-            res = self._res
-            quantised = o.encoder_resolution > 0
-            s.position[:] = np.where(quantised, np.rint(bank.q / res) * res, bank.q)
-            s.velocity[:] = np.where(quantised, np.rint(bank.v / self._vres) * self._vres,
-                                     bank.v)
+            p[quantised] = np.floor(p[quantised] / res[quantised] + 0.5) * res[quantised]
+        if start:
+            s.velocity[:] = s.true_velocity
+        else:
+            s.velocity[:] = (p - prev[:n]) / self.T
+        s.position[:] = p
+        prev[:n] = p
+        if not self.options.tool_pose:
+            return
+        if not start:
+            s.tool_velocity[:] = (s.tool_position - prev[n:n + 3]) / self.T
+            d = s.tool_rotation @ prev[n + 3:].reshape(3, 3).T
+            w = 0.5 * np.array([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]])
+            sine = math.sqrt(w @ w)
+            cosine = 0.5 * (d[0, 0] + d[1, 1] + d[2, 2] - 1.0)
+            factor = math.atan2(sine, cosine) / sine if sine > 1e-300 else 1.0
+            s.tool_angular_velocity[:] = w * factor / self.T
+        prev[n:n + 3] = s.tool_position
+        prev[n + 3:] = s.tool_rotation.reshape(-1)
+
+    def _measure(self, s):
+        """The measurement noise options: white Gaussian on the reported positions and
+        velocities (P7), after the period means."""
         if self._random_measure:
+            o = self.options
             self._rng_measure.standard_normal(out=self._noise)
             self._noise *= o.position_noise_std
             s.position += self._noise
@@ -515,7 +600,7 @@ class ServoPlant(CompiledStep):
             self._noise *= o.velocity_noise_std
             s.velocity += self._noise
 
-    def _output(self, s):
+    def _output(self, s, start=False):
         """Fill PlantState s from the bank at the current time (r2 and J are current)."""
         bank = self._bank
         s.step_index = self._step_index
@@ -543,13 +628,14 @@ class ServoPlant(CompiledStep):
         np.multiply(self._kf, bank.i, out=eff)
         eff -= bank.reflected_damping * bank.v
         eff -= self.reflected_inertia * vdot
+        # P17: the axes after the transmission's deflection under the effort
+        s.load_position[:] = bank.q - self._compliance * (eff - self._calibration)
         s.platform_position[:] = self._r2
         np.dot(self._Jinv, vl, out=s.platform_velocity)
-        s.position[:] = bank.q
-        s.velocity[:] = bank.v
-        self._measure(s)
         if self.options.tool_pose:
-            self.kin.tool(bank.q, bank.v, self._r2, s)
+            self.kin.tool(s.load_position, bank.v, self._r2, s)
+        self._period_means(s, start)
+        self._measure(s)
 
     # ------------------------------------------------------------------ conveniences
     def brake_to_rest(self, max_time: float = 2.0, velocity_tolerance: float = 1e-6) -> list:

@@ -13,7 +13,7 @@ from ompr_kinematics.core.jit import HAVE_JIT
 from ompr_kinematics.core.parallel import ForwardKinematicsError
 
 from ._plant_kernels import (P_COMMAND, P_FOLD, P_FORWARD, P_LOAD_MAP, command_kernel,
-                             load_map_kernel, output_kernel, period_kernel)
+                             load_map_kernel, measure_kernel, output_kernel, period_kernel)
 from .plant_io import (MODE_HOLD, MODE_RUN, N_AXES, N_LEGS, CommandError, PlantCommand,
                        PlantState, new_state)
 
@@ -30,13 +30,14 @@ class CompiledStep:
         """The compiled step (plant.py's module doc): its kernels are compiled (or loaded
         from numba's cache) and run once here, never inside the 1 ms loop. The whole period
         is one kernel call (period_kernel) where the options allow it: the dynamics once per
-        period and no disturbance drawn per period (the paper's runs)."""
+        period, no disturbance drawn per period and a rigid transmission (the paper's runs)."""
         o = self.options
         self.fast = fast
-        self._fused = self.fast and o.dynamics_update == 'period' and not self._dist_varies
-        self._measured = self._quantise or self._random_measure
+        self._fused = self.fast and o.dynamics_update == 'period' and \
+            not self._dist_varies and not self._compliant
         self._interval = o.dynamics_interval
         self._tool_pose = o.tool_pose
+        self._load_scratch = None
         self._fastkin = None
         if self.fast:
             self._fastkin = FastKinematics(self.robot)
@@ -99,7 +100,8 @@ class CompiledStep:
                     self.T, self._tool_pose, bank._any_mode, s.position, s.velocity,
                     s.true_position, s.true_velocity, s.effort, s.current, s.saturated,
                     s.platform_position, s.platform_velocity, s.tool_position, s.tool_axis,
-                    s.tool_rotation, s.tool_velocity, s.tool_angular_velocity)
+                    s.tool_rotation, s.tool_velocity, s.tool_angular_velocity,
+                    s.load_position)
                 break
             except TypeError:
                 # a row that is not the compiled array type (float64, C order, writable;
@@ -120,7 +122,7 @@ class CompiledStep:
         s.step_index = k
         s.time = k * self.T
         s.braking = hold
-        if self._measured:
+        if self._random_measure:
             self._measure(s)
         self.state = s
         return s
@@ -178,11 +180,12 @@ class CompiledStep:
         pw, ph = arena.data, arena.header
         target = out if out is not None else new_state()
         o = self.options
+        rigid_tool = o.tool_pose and not self._compliant    # else the tool after output
         if o.dynamics_update == 'inner':
             for j in range(self.inner_steps):
                 self._fast_dynamics(pw, ph, True)
                 bank.run_period(1, 1)
-                self._fast_forward(0.0, o.tool_pose and j == self.inner_steps - 1, target)
+                self._fast_forward(0.0, rigid_tool and j == self.inner_steps - 1, target)
         else:
             if k % o.dynamics_interval == 0 or hold != self._prepared_brake or \
                     self._hold_changed:
@@ -194,12 +197,38 @@ class CompiledStep:
             self._prepared_brake = hold
             self._hold_changed = False
             # warm start: r2 + r2dot T (first order), then Newton
-            self._fast_forward(self.T, o.tool_pose, target)
+            self._fast_forward(self.T, rigid_tool, target)
         output_kernel(pw, ph, bank.q, bank.v, bank.i, bank.saturation_count, self._sat_before,
                   target.position, target.velocity, target.true_position,
                   target.true_velocity, target.effort, target.current, target.saturated,
-                  target.platform_position, target.platform_velocity)
+                  target.platform_position, target.platform_velocity, target.load_position)
+        if o.tool_pose and self._compliant:
+            self._fast_load_tool(target)
+        measure_kernel(self._previous, self._arena.views['quantum'], self.T, False,
+                       o.tool_pose, target.true_position, target.true_velocity,
+                       target.position, target.velocity, target.tool_position,
+                       target.tool_rotation, target.tool_velocity,
+                       target.tool_angular_velocity)
         return self._end_period(target, hold)
+
+    def _fast_load_tool(self, s):
+        """The tool pose at the axes after the transmission's deflection (P17): the
+        forward kinematics of s.load_position from the plant's r2 (kept for the dynamics)."""
+        scratch = self._load_scratch
+        if scratch is None:
+            scratch = self._load_scratch = (np.zeros(3), np.zeros(3), np.zeros((3, 3)),
+                                            np.zeros((3, 3)), np.zeros_like(self._geometry),
+                                            np.zeros(3))
+        r2, r2dot, J, Jinv, geometry, wdot = scratch
+        r2[:] = self._r2
+        status, iterations, residual = forward_tool_kernel(
+            self._par, s.load_position, s.true_velocity, r2, r2dot, 0.0, 1e-12, 30, 1e-7,
+            True, J, Jinv, geometry, s.tool_position, s.tool_axis, s.tool_rotation,
+            s.tool_velocity, wdot, s.tool_angular_velocity)
+        if status == 1:
+            raise ForwardKinematicsError(iterations, residual, s.load_position[:N_LEGS])
+        if status == 2:
+            raise np.linalg.LinAlgError('singular 3x3 matrix')
 
     def _fast_dynamics(self, pw, ph, full):
         bank = self._bank

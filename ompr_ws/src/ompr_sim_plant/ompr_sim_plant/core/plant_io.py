@@ -55,6 +55,9 @@ class PlantOptions:
     mismatch_std: float = 0.0                # extra random relative spread of both (seeded)
     # friction model
     friction_velocity: Sequence[float] = 1e-3  # m/s or rad/s: Coulomb F_c tanh(v / v_s)
+    # transmission and command path (docs/assumptions.md P17, P18)
+    transmission_stiffness: Sequence[float] = 0.0  # N/m (legs), N*m/rad (heads); 0: rigid
+    command_latency: int = 0                 # control periods between a command and its use
     # outputs
     tool_pose: bool = True                   # compute the true tool pose/velocity every step
 
@@ -76,7 +79,7 @@ class PlantOptions:
                              % self.dynamics_update)
         for name in ('encoder_resolution', 'position_noise_std', 'velocity_noise_std',
                      'disturbance_std', 'disturbance_amplitude', 'disturbance_frequency',
-                     'friction_scale', 'friction_velocity'):
+                     'friction_scale', 'friction_velocity', 'transmission_stiffness'):
             value = _vec(getattr(o, name), name)
             if np.any(value < 0.0):
                 raise ValueError('option %s must not be negative, got %s' % (name, value))
@@ -87,6 +90,11 @@ class PlantOptions:
         o.mass_scale = float(o.mass_scale)
         if not o.mass_scale > 0.0:
             raise ValueError('mass_scale must be positive, got %r' % self.mass_scale)
+        if isinstance(o.command_latency, bool) or int(o.command_latency) != o.command_latency \
+                or not 0 <= int(o.command_latency) <= 1000:
+            raise ValueError('command_latency must be a whole number of periods in 0..1000, '
+                             'got %r' % self.command_latency)
+        o.command_latency = int(o.command_latency)
         o.mismatch_std = float(o.mismatch_std)
         if not 0.0 <= o.mismatch_std < 0.5:
             raise ValueError('mismatch_std must be in [0, 0.5), got %r' % self.mismatch_std)
@@ -112,12 +120,19 @@ def _zeros5():
 class PlantState:
     """The plant at time step_index * T. Vectors in AXIS_NAMES order (m / rad).
 
-    position/velocity: what the drive measures (encoder: quantisation and noise if enabled);
-    true_position/true_velocity: the simulated truth; effort: driving force of each branch
+    position/velocity: what the drive measures at its motor encoder: the position at the
+    instant (quantised and noisy if enabled) and the mean velocity over the period that
+    ends here, (position - previous position) / T before the noise (the encoder's M-method
+    speed; assumption P19); true_position/true_velocity: the simulated drive state at the
+    instant (motor side, axis units); load_position: the axes after the transmission's
+    elastic deflection (true_position - (effort - calibration effort) / stiffness, P17;
+    equal to true_position for a rigid one); effort: driving force of each branch
     (N, the force the screw applies to the leg, + = pushing the platform out) and the head
     torques (N*m); current: armature currents (A). platform_position: r2 (O2, fixed frame).
-    tool_*: the tool point S, the spindle axis w, the tool rotation [u v w] and the tool
-    velocity, all in the world frame, from the true state (a laser tracker's view).
+    tool_*: the tool point S, the spindle axis w and the tool rotation [u v w] at the
+    instant, from load_position, and the tool's mean linear and angular velocity over the
+    period that ends here (from the pose change), all in the world frame (a laser tracker's
+    view); platform_*: from the drive state.
     """
     step_index: int = 0
     time: float = 0.0
@@ -134,6 +149,7 @@ class PlantState:
     tool_rotation: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
     tool_velocity: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     tool_angular_velocity: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    load_position: np.ndarray = field(default_factory=_zeros5)
     braking: bool = False
     saturated: np.ndarray = field(default_factory=lambda: np.zeros(N_AXES, dtype=bool))
 
@@ -159,7 +175,8 @@ class PlantState:
 _STATE_FIELDS = (('position', 5), ('velocity', 5), ('effort', 5), ('tool_position', 3),
                  ('tool_velocity', 3), ('tool_rotation', 9), ('tool_angular_velocity', 3),
                  ('true_position', 5), ('true_velocity', 5), ('current', 5),
-                 ('platform_position', 3), ('platform_velocity', 3), ('tool_axis', 3))
+                 ('platform_position', 3), ('platform_velocity', 3), ('tool_axis', 3),
+                 ('load_position', 5))
 _STATE_SLICES = []
 _offset = 0
 for _name, _size in _STATE_FIELDS:

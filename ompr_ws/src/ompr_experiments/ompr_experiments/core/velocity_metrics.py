@@ -1,0 +1,185 @@
+"""Velocity errors under several definitions, and the contour error the paper's own
+method gives (the measured joints through the forward kinematics). Pure numpy.
+
+The recorded velocities (/joint_states, /ompr/tool_twist) are means over the control
+period that ends at their stamp (docs/assumptions.md P19), so the velocity error of a
+recorded sample is taken against the reference's mean over the same period:
+v_ref(t) = (S_ref(t) - S_ref(t - T)) / T (`tool_velocity_errors`, the figure of
+`metrics.run_metrics`).
+
+The paper (section 5) says only that "the displacement and velocity of five axes ... are
+collected, and the position and velocity of the end execution point are calculated
+through the forward kinematics model", with a sampling period of 20 ms (line, arc) and
+40 ms (spiral), and reports the maximum velocity error in X and in Y. That leaves the
+definition open; `velocity_error_definitions` computes the candidates (DEFINITIONS, each
+with its reason) so that they can be set beside the paper's figures (docs/results.md).
+"""
+
+import numpy as np
+
+from ompr_kinematics.core.robot import OmprRobot
+from ompr_kinematics.core.robot_model import load_robot
+
+from .metrics import contour_errors, reference_at
+
+__all__ = ['DEFINITIONS', 'period_of', 'reference_mean_velocity', 'tool_velocity_errors',
+           'encoder_tool_motion', 'velocity_error_definitions', 'encoder_contour_errors',
+           'data_interval']
+
+# name -> what it measures. "steady" variants leave out the smooth start and stop (ramp_time
+# at each end, docs/assumptions.md A10), where the reference accelerates along the path.
+DEFINITIONS = {
+    'period_mean': 'true tool velocity (the mean over each 1 ms period) minus the '
+                   "reference's mean over the same period, every period (the project's "
+                   'figure, metrics.run_metrics)',
+    'sampled': 'the same, sampled at the paper\'s data interval (20 ms; 40 ms spiral)',
+    'encoder_sampled': 'tool velocity from the measured joint positions and velocities '
+                       'through the forward kinematics (the paper\'s words), sampled at the '
+                       'data interval, minus the reference velocity',
+    'interval_difference': 'tool displacement over one data interval / the interval '
+                           '(the velocity of 20 ms / 40 ms position samples) minus the '
+                           "reference's over the same interval",
+    'speed': 'error of the speed |v| - |v_ref| (scalar; both columns) of the interval '
+             'difference velocities',
+    'steady_interval_difference': 'interval_difference without the start and stop ramps',
+    'steady_speed': 'speed without the start and stop ramps',
+}
+
+
+def period_of(data):
+    """The control period T (s) of a run: 1 / control_rate of its description, else the
+    median spacing of its tool samples."""
+    rate = float(data.run.get('control_rate') or 0.0)
+    if rate > 0.0:
+        return round(1e9 / rate) * 1e-9
+    return float(np.median(np.diff(np.asarray(data.tool_time, dtype=float))))
+
+
+def reference_mean_velocity(task, times, period):
+    """The reference tool velocity averaged over [t - period, t] for each t (N, 3), m/s,
+    world: (S_ref(t) - S_ref(t - period)) / period; at the first sample of a run (t equal
+    to the reference's start or before, where a recorded state has no previous period)
+    the reference velocity at t.
+
+    Parameters
+    ----------
+    task : TaskSamples
+    times : (N,) array, s
+    period : float, s
+    """
+    times = np.asarray(times, dtype=float)
+    now, velocity = reference_at(task, times)
+    before, _ = reference_at(task, times - period)
+    out = (now - before) / period
+    first = times <= float(task.time[0]) + 1e-12
+    out[first] = velocity[first]
+    return out
+
+
+def tool_velocity_errors(data):
+    """Recorded minus reference tool velocity (K, 3), m/s, world: each recorded twist (the
+    mean over the period ending at its stamp) against the reference's mean over the same
+    period (reference_mean_velocity)."""
+    reference = reference_mean_velocity(data.task, data.tool_time, period_of(data))
+    return np.asarray(data.tool_velocity, dtype=float) - reference
+
+
+def data_interval(data):
+    """The paper's data interval of a run: the task's sample period (20 ms for the paper's
+    line and arc, 40 ms for its spiral, section 5)."""
+    return float(data.task.sample_period)
+
+
+def _robot(data, robot):
+    if robot is not None:
+        return robot
+    return OmprRobot(load_robot(data.run.get('robot_file') or None))
+
+
+def encoder_tool_motion(data, robot=None):
+    """Tool position and velocity (K, 3), world, from the measured joint positions and
+    velocities of /joint_states through the forward kinematics (what the paper computes
+    from its collected axis data, section 5)."""
+    machine = _robot(data, robot)
+    q = np.asarray(data.position, dtype=float)
+    qdot = np.asarray(data.velocity, dtype=float)
+    pose = machine.forward(q)
+    twist = machine.tool_velocity(q, qdot)
+    return pose.position, twist.velocity
+
+
+def _interval_samples(data, interval):
+    """Indices of the tool samples on the data-interval grid (t = j * interval)."""
+    t = np.asarray(data.tool_time, dtype=float)
+    period = period_of(data)
+    step = max(1, int(round(interval / period)))
+    k = np.round((t - t[0]) / period).astype(np.int64)
+    return np.flatnonzero(k % step == 0), step
+
+
+def _steady(data, t):
+    p = data.task.path_parameters or {}
+    ramp = float(p.get('ramp_time', 0.0)) if p.get('time_scaling') == 'smooth' else 0.0
+    t0, t1 = float(data.task.time[0]), float(data.task.time[-1])
+    return (t >= t0 + ramp - 1e-9) & (t <= t1 - ramp + 1e-9)
+
+
+def velocity_error_definitions(data, interval=None, robot=None, encoder=None):
+    """{definition: (max |error X|, max |error Y|) in mm/s} for the DEFINITIONS.
+
+    Parameters
+    ----------
+    data : RunData
+    interval : float, optional
+        The data interval, s (default: data_interval(data)).
+    robot : OmprRobot, optional
+        For the forward kinematics of the measured joints (default: the run's robot file).
+    encoder : tuple, optional
+        encoder_tool_motion(data) if already computed.
+    """
+    interval = data_interval(data) if interval is None else float(interval)
+    t = np.asarray(data.tool_time, dtype=float)
+    period = period_of(data)
+    out = {}
+    dv = tool_velocity_errors(data)
+    out['period_mean'] = dv
+    idx, step = _interval_samples(data, interval)
+    out['sampled'] = dv[idx]
+    _, ref_velocity = reference_at(data.task, t[idx])
+    if encoder is None:
+        encoder = encoder_tool_motion(data, robot)
+    out['encoder_sampled'] = encoder[1][idx] - ref_velocity
+    # displacement over one interval: samples idx[j] and the one `step` periods earlier
+    pos = np.asarray(data.tool_position, dtype=float)
+    k = np.round((t - t[0]) / period).astype(np.int64)
+    at = {int(kk): i for i, kk in enumerate(k)}
+    pairs = [(at[int(k[i]) - step], i) for i in idx if int(k[i]) - step in at]
+    a = np.array([p[0] for p in pairs], dtype=np.int64)
+    b = np.array([p[1] for p in pairs], dtype=np.int64)
+    span = (t[b] - t[a])[:, None]
+    ref_now, _ = reference_at(data.task, t[b])
+    ref_before, _ = reference_at(data.task, t[a])
+    v = (pos[b] - pos[a]) / span
+    v_ref = (ref_now - ref_before) / span
+    out['interval_difference'] = v - v_ref
+    speed = (np.linalg.norm(v[:, :2], axis=1) - np.linalg.norm(v_ref[:, :2], axis=1))
+    out['speed'] = np.column_stack([speed, speed])
+    steady = _steady(data, t[b])
+    out['steady_interval_difference'] = out['interval_difference'][steady]
+    out['steady_speed'] = out['speed'][steady]
+    return {name: (float(np.abs(e[:, 0]).max() * 1e3) if e.size else float('nan'),
+                   float(np.abs(e[:, 1]).max() * 1e3) if e.size else float('nan'))
+            for name, e in out.items()}
+
+
+def encoder_contour_errors(data, robot=None, encoder=None):
+    """(in-plane contour error (K,), m) of the tool position computed from the measured
+    joints through the forward kinematics (the paper's: "the contour error ... obtained by
+    mapping the tracking error of each joint ... to the workspace", section 5.1), against
+    the exact path as metrics.contour_errors."""
+    import dataclasses
+    if encoder is None:
+        encoder = encoder_tool_motion(data, robot)
+    seen = dataclasses.replace(data, tool_position=encoder[0])
+    in_plane, _, _ = contour_errors(seen)
+    return in_plane
