@@ -80,7 +80,7 @@ def _recorder_ready(publishers, bag_dir):
     if min(p.get_subscription_count() for p in publishers) < 1:
         return False
     try:
-        with open(os.path.join(bag_dir, 'metadata.yaml'), encoding='utf-8') as stream:
+        with open(os.path.join(bag_dir, bm.SNAPSHOT_FILENAME), encoding='utf-8') as stream:
             snapshot = bm.BagMetadata.from_yaml(stream.read())
     except (OSError, bm.MetadataError):
         return False
@@ -149,7 +149,7 @@ def run(capture, duration, rate, chunk_size, warmup, burst=False, keep=None):
         cpu_end = process.cpu_times()
         recorder.send_signal(signal.SIGTERM)
         output, _ = recorder.communicate(timeout=120)
-        with open(os.path.join(bag_dir, 'metadata.yaml'), encoding='utf-8') as stream:
+        with open(os.path.join(bag_dir, bm.SNAPSHOT_FILENAME), encoding='utf-8') as stream:
             metadata = bm.BagMetadata.from_yaml(stream.read())
         recorded = sum(t.message_count for t in metadata.topics if t.name in TOPICS)
         start_rss = [rss for t, rss in samples if t >= warmup] or [samples[-1][1]]

@@ -72,7 +72,8 @@ class _Graph:
             if self.publisher.get_subscription_count() < 1 or not self.descriptions:
                 return False
             try:
-                snapshot = bm.BagMetadata.from_yaml((bag_dir / 'metadata.yaml').read_text())
+                snapshot = bm.BagMetadata.from_yaml(
+                    (bag_dir / bm.SNAPSHOT_FILENAME).read_text())
             except (OSError, bm.MetadataError):
                 return False
             return any(t.name == '/joint_states' for t in snapshot.topics)
@@ -138,7 +139,7 @@ def test_killed_recorder_is_repairable(ros_context, spin_until, tmp_path):
     bag_dir = tmp_path / 'killed_run'
     process = _start(bag_dir)
     graph = _Graph(ros_context)
-    snapshot = bag_dir / 'metadata.yaml'
+    snapshot = bag_dir / bm.SNAPSHOT_FILENAME
 
     def snapshot_count():
         try:
@@ -162,6 +163,7 @@ def test_killed_recorder_is_repairable(ros_context, spin_until, tmp_path):
     assert process.returncode == -signal.SIGKILL
     mcap_path = bag_dir / 'killed_run_0.mcap'
     assert not repair.mcap_is_complete(str(mcap_path))         # no summary, no footer
+    assert not (bag_dir / 'metadata.yaml').exists()           # metadata.yaml: complete bags
     with open(mcap_path, 'rb') as stream:
         assert stream.read(8) == repair.MAGIC
         stream.seek(-8, os.SEEK_END)

@@ -216,3 +216,24 @@ def test_command_line(complete, tmp_path, capsys):
     assert report['messages_recovered'] == sum(len(m) for _, m in chunks[:3])
     assert bag_tool.main(['repair', str(bag_dir)]) == 0
     assert 'nothing to repair' in capsys.readouterr().out
+
+
+def test_a_killed_recording_has_only_its_snapshot_and_repair_finishes_it(complete, tmp_path):
+    """What a recorder killed now leaves: the truncated MCAP and metadata.yaml.partial, no
+    metadata.yaml (written only when the bag is complete). Repair keeps the snapshot's
+    custom data, compares with its count, and writes metadata.yaml last."""
+    _, chunks = complete
+    bag_dir, path = _killed_copy(complete, tmp_path, chunks[5][0] - 1000)
+    os.replace(bag_dir / 'metadata.yaml', bag_dir / bm.SNAPSHOT_FILENAME)
+    snapshot = bm.BagMetadata.from_yaml((bag_dir / bm.SNAPSHOT_FILENAME).read_text())
+    report = repair.repair_bag(bag_dir)
+    assert report.action == 'repaired'
+    assert report.snapshot_message_count == snapshot.message_count
+    assert sorted(os.listdir(bag_dir)) == ['killed_run_0.mcap', 'killed_run_0.mcap.orig',
+                                           'metadata.yaml', 'metadata.yaml.partial.orig']
+    metadata = bm.BagMetadata.from_yaml((bag_dir / 'metadata.yaml').read_text())
+    custom = dict(metadata.custom_data)
+    assert custom.pop('repaired_by_bag_tool').startswith('recovered')
+    assert custom == snapshot.custom_data
+    assert repair.mcap_is_complete(str(path))
+    assert repair.repair_bag(bag_dir).action == 'nothing_to_do'

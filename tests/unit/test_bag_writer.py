@@ -280,12 +280,79 @@ def test_snapshot_describes_flushed_messages(tmp_path):
     assert writer.durable_message_count == 0
     snapshot = writer.write_metadata_snapshot()
     assert writer.durable_message_count == 50
-    on_disk = bm.BagMetadata.from_yaml((tmp_path / 'snap' / 'metadata.yaml').read_text())
+    on_disk = bm.BagMetadata.from_yaml(
+        (tmp_path / 'snap' / bm.SNAPSHOT_FILENAME).read_text())
     assert on_disk.message_count == snapshot.message_count == 50
     assert (on_disk.starting_time_ns, on_disk.duration_ns) == (T0, 490)
     assert on_disk.topic('/joint_states').message_count == 50
+    assert not (tmp_path / 'snap' / 'metadata.yaml').exists()     # not complete yet
     final = writer.close()
     assert final.message_count == 50
+    assert sorted(os.listdir(tmp_path / 'snap')) == ['metadata.yaml', 'snap_0.mcap']
+
+
+def test_metadata_yaml_appears_only_when_the_mcap_file_is_complete(tmp_path):
+    """A reader that waits for metadata.yaml and then opens the bag always finds a
+    complete MCAP file: the writer snapshots while recording (metadata.yaml.partial) and
+    writes metadata.yaml last, atomically, after the file is finished and fsynced (before,
+    the first snapshot was metadata.yaml itself: 'File end magic is invalid')."""
+    import threading
+    import time
+    from ompr_experiments.core import repair
+    bag_dir = tmp_path / 'growing'
+    writer = BagWriter(bag_dir, chunk_size=4096)
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [OFFER])
+    data = message_codec.encode('sensor_msgs/msg/JointState', joint_state(1))
+    seen = {}
+
+    def reader():
+        deadline = time.monotonic() + 60.0
+        while not (bag_dir / 'metadata.yaml').exists() and time.monotonic() < deadline:
+            time.sleep(0.0005)
+        seen['complete'] = repair.mcap_is_complete(str(writer.mcap_path))
+        try:
+            with Reader(bag_dir) as bag:
+                seen['count'] = sum(1 for _ in bag.messages())
+        except Exception as error:           # e.g. rosbags: 'File end magic is invalid'
+            seen['error'] = str(error)
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    for k in range(3000):
+        writer.write('/joint_states', data, T0 + k * 1000)
+        if k % 100 == 99:
+            writer.write_metadata_snapshot()
+    writer.close()
+    thread.join(60.0)
+    assert seen == {'complete': True, 'count': 3000}
+    assert sorted(os.listdir(bag_dir)) == ['growing_0.mcap', 'metadata.yaml']
+
+
+def test_close_writes_metadata_after_the_fsynced_file(tmp_path, monkeypatch):
+    """The order of close(): the MCAP file is fsynced and closed, then metadata.yaml is
+    written to a temporary file, fsynced and renamed, then the directory is fsynced."""
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd):
+        events.append(('fsync', os.readlink('/proc/self/fd/%d' % fd)))
+        return real_fsync(fd)
+
+    def replace(a, b):
+        events.append(('replace', os.path.basename(a), os.path.basename(b)))
+        return real_replace(a, b)
+
+    writer = BagWriter(tmp_path / 'ordered')
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [OFFER])
+    writer.write('/joint_states', message_codec.encode('sensor_msgs/msg/JointState',
+                                                       joint_state(1)), T0)
+    monkeypatch.setattr(os, 'fsync', fsync)
+    monkeypatch.setattr(os, 'replace', replace)
+    writer.close()
+    monkeypatch.undo()
+    steps = [(e[0], os.path.basename(e[1])) if e[0] == 'fsync' else e for e in events]
+    assert steps == [('fsync', 'ordered_0.mcap'), ('fsync', 'metadata.yaml.tmp'),
+                     ('replace', 'metadata.yaml.tmp', 'metadata.yaml'), ('fsync', 'ordered')]
 
 
 def test_refuses_to_overwrite(tmp_path):

@@ -40,7 +40,11 @@ def read_metadata(bag_path):
     if os.path.isdir(path):
         metadata_file = os.path.join(path, bm.METADATA_FILENAME)
         if not os.path.isfile(metadata_file):
-            raise BagInfoError('Could not find metadata in bag directory %s' % path)
+            hint = ''
+            if os.path.isfile(os.path.join(path, bm.SNAPSHOT_FILENAME)):
+                hint = (' (it holds %s: a recording still running, or killed: '
+                        '`bag_tool repair %s` finishes it)' % (bm.SNAPSHOT_FILENAME, path))
+            raise BagInfoError('Could not find metadata in bag directory %s%s' % (path, hint))
         try:
             with open(metadata_file, encoding='utf-8') as stream:
                 text = stream.read()

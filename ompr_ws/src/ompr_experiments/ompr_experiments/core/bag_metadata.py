@@ -20,6 +20,9 @@ import re
 from typing import Dict, List, Optional, Tuple
 
 METADATA_FILENAME = 'metadata.yaml'
+# While a bag is written its metadata snapshots go here: metadata.yaml appears only when the
+# MCAP file is complete (written last, atomically), so its presence means a finished bag.
+SNAPSHOT_FILENAME = 'metadata.yaml.partial'
 TOP_KEY = 'rosbag2_bagfile_information'
 METADATA_VERSION = 9
 STORAGE_IDENTIFIER = 'mcap'
@@ -348,6 +351,30 @@ def _decode_topic(item, version, where):
             _required(meta, 'type_description_hash', where_meta),
             where_meta + '.type_description_hash')
     return topic
+
+
+def write_atomically(path, text, sync=True):
+    """Write `text` to `path` through a temporary file in the same directory and a rename,
+    so that a reader sees either no file or the whole of it; with `sync` the file and then
+    the directory are flushed to disk (the rename survives a power cut)."""
+    tmp = path + '.tmp'
+    with open(tmp, 'w', encoding='utf-8') as stream:
+        stream.write(text)
+        stream.flush()
+        if sync:
+            os.fsync(stream.fileno())
+    os.replace(tmp, path)
+    if sync:
+        sync_directory(os.path.dirname(path) or '.')
+
+
+def sync_directory(path):
+    """fsync a directory (its entries: renames, new files)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def directory_size(path):

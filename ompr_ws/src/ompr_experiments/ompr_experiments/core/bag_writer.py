@@ -14,14 +14,18 @@ A bag is a directory `<dir>/` holding `metadata.yaml` (version 9, see bag_metada
   default indexes of the python `mcap` writer (message indexes, chunk indexes, statistics,
   repeated schemas and channels, summary offsets) and chunk CRCs;
 - at close, a metadata record ``rosbag2`` whose ``serialized_metadata`` is the complete
-  metadata (what rosbag2's `update_metadata` stores), then the summary and footer.
+  metadata (what rosbag2's `update_metadata` stores), then the summary and footer;
+- metadata.yaml last: once the MCAP file is finished, fsynced and closed, through a
+  temporary file and a rename (then the directory is fsynced). Its presence therefore
+  means that the bag is complete; a reader may wait for it.
 
 Writing is incremental: messages go into the current chunk, which is written to the file
 (unbuffered, straight to the kernel) as soon as it holds `chunk_size` bytes or when
 `flush()` / `write_metadata_snapshot()` is called; memory stays bounded by one chunk plus
 one small index entry per chunk. A recorder killed with SIGKILL therefore leaves every
 completed chunk on disk, which `repair.repair_bag` turns back into a valid bag; a
-metadata.yaml snapshot written while recording describes exactly the flushed messages.
+snapshot written while recording (`metadata.yaml.partial`, never metadata.yaml) describes
+exactly the flushed messages.
 
 The class is thread-safe (one lock): a capture thread may write while another thread
 registers topics or takes snapshots.
@@ -145,6 +149,7 @@ class BagWriter:
         self.file_name = file_name or os.path.basename(self.bag_dir) + '_0.mcap'
         self.mcap_path = os.path.join(self.bag_dir, self.file_name)
         self.metadata_path = os.path.join(self.bag_dir, bm.METADATA_FILENAME)
+        self.snapshot_path = os.path.join(self.bag_dir, bm.SNAPSHOT_FILENAME)
         self.chunk_size = int(chunk_size)
         self.ros_distro = ros_distro
         self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
@@ -361,30 +366,25 @@ class BagWriter:
                                           duration_ns=duration, message_count=count)],
                 custom_data=dict(self._custom_data) or None, ros_distro=self.ros_distro)
 
-    def _write_metadata_file(self, metadata):
-        tmp = self.metadata_path + '.tmp'
-        with open(tmp, 'w', encoding='utf-8') as stream:
-            stream.write(metadata.to_yaml())
-            stream.flush()
-            if self._closed and self._sync_on_close:
-                os.fsync(stream.fileno())
-        os.replace(tmp, self.metadata_path)
-
     def write_metadata_snapshot(self):
-        """Flush the chunk in progress, then (atomically) write metadata.yaml for it.
+        """Flush the chunk in progress, then (atomically) write the snapshot
+        metadata.yaml.partial for it.
 
-        While recording, metadata.yaml then always describes messages that are on disk,
-        so `ros2 bag info` works on a running (or killed) recording.
+        While recording, the snapshot always describes messages that are on disk
+        (`bag_tool info` and `bag_tool repair` read it); metadata.yaml itself is written by
+        close() only, after the MCAP file is complete.
         """
         with self._lock:
             self._check_open()
             self._flush_locked()
             metadata = self.metadata(durable=True)
-            self._write_metadata_file(metadata)
+            bm.write_atomically(self.snapshot_path, metadata.to_yaml(), sync=False)
             return metadata
 
     def close(self):
-        """Finish the MCAP file (rosbag2 metadata record, summary, footer), write metadata.yaml.
+        """Finish the MCAP file (rosbag2 metadata record, summary, footer), fsync and close
+        it, then write metadata.yaml atomically (temporary file, fsync, rename, directory
+        fsync) and remove the recording's snapshot.
 
         Returns the final BagMetadata. Calling it again returns the same.
         """
@@ -398,7 +398,10 @@ class BagWriter:
             self._mcap.finish()
             self._file.close(sync=self._sync_on_close)
             self._closed = True
-            self._write_metadata_file(metadata)
+            bm.write_atomically(self.metadata_path, metadata.to_yaml(),
+                                sync=self._sync_on_close)
+            if os.path.exists(self.snapshot_path):
+                os.remove(self.snapshot_path)
             metadata.bag_size = directory_size(self.bag_dir)
             self._metadata = metadata
             return metadata

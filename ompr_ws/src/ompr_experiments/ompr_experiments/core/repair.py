@@ -1,19 +1,21 @@
 """Recover a bag whose recorder was killed: rewrite a valid MCAP and a fresh metadata.yaml.
 
 A recorder killed with SIGKILL (or a power cut) leaves `<name>_0.mcap` without summary
-and footer, usually ending in a chunk that was being written, and a metadata.yaml that
-is either missing or a snapshot taken while recording. `repair_bag` reads the file record
+and footer, usually ending in a chunk that was being written, no metadata.yaml (it is
+written last, when the bag is complete) and usually the snapshot metadata.yaml.partial
+taken while recording. `repair_bag` reads the file record
 by record (streaming, bounded memory), keeps every chunk that is complete (whole record
 present, CRC correct when set, every inner record well formed) plus schema, channel and
 message records outside chunks, and stops at the first truncated or corrupt record.
 Everything kept is written into a new bag with `BagWriter` (same file name, same
 channels, QoS and type hashes, original log/publish times and sequence numbers), which is
 then moved into the bag directory; the original file (and metadata.yaml) are kept with
-the suffix `.orig` unless `backup=False`.
+the suffix `.orig` unless `backup=False`; metadata.yaml is moved in last (atomically, after
+the MCAP file), so that as for the writer its presence means a complete bag.
 
 The report counts what was recovered (per topic) and what was lost: the bytes after the
 last good record, and, when the lost chunk is uncompressed, how many complete message
-records it still held; compared with a snapshot metadata.yaml when there is one.
+records it still held; compared with the recording's snapshot when there is one.
 """
 
 import dataclasses
@@ -363,19 +365,24 @@ def repair_bag(bag_dir, *, backup=True, force=False, chunk_size=None):
     if not os.path.isdir(bag_dir):
         raise RepairError('bag directory %s does not exist' % bag_dir)
     metadata_path = os.path.join(bag_dir, bm.METADATA_FILENAME)
-    old_metadata, old_error = None, ''
-    if os.path.isfile(metadata_path):
+    snapshot_path = os.path.join(bag_dir, bm.SNAPSHOT_FILENAME)
+    old_metadata, old_error, final = None, '', False
+    for candidate in (metadata_path, snapshot_path):      # the final one, else the snapshot
+        if not os.path.isfile(candidate):
+            continue
         try:
-            with open(metadata_path, encoding='utf-8') as stream:
-                old_metadata = bm.BagMetadata.from_yaml(stream.read(), metadata_path)
+            with open(candidate, encoding='utf-8') as stream:
+                old_metadata = bm.BagMetadata.from_yaml(stream.read(), candidate)
+            final = candidate == metadata_path
+            break
         except (bm.MetadataError, OSError, UnicodeDecodeError) as error:
-            old_error = str(error)
-    else:
+            old_error = old_error or str(error)
+    if old_metadata is None and not old_error:
         old_error = 'no metadata.yaml'
     mcap_path = _find_mcap(bag_dir, old_metadata)
     mcap_name = os.path.basename(mcap_path)
 
-    if not force and old_metadata is not None and mcap_is_complete(mcap_path):
+    if not force and final and mcap_is_complete(mcap_path):
         return RepairReport(bag_dir=bag_dir, mcap_file=mcap_name, action='nothing_to_do',
                             scan=ScanResult(path=mcap_path, complete=True,
                                             stop_reason='complete'),
@@ -454,16 +461,20 @@ def repair_bag(bag_dir, *, backup=True, force=False, chunk_size=None):
         raise
 
     backups = []
-    if backup:
-        target = _backup_name(mcap_path)
-        os.replace(mcap_path, target)
-        backups.append(target)
-        if os.path.isfile(metadata_path):
-            target = _backup_name(metadata_path)
-            os.replace(metadata_path, target)
-            backups.append(target)
+    # the old metadata.yaml goes first and the new one comes last: in between the
+    # directory holds no metadata.yaml, so a reader never takes a half-made bag
+    for old in (metadata_path, snapshot_path, mcap_path):
+        if os.path.isfile(old):
+            if backup:
+                target = _backup_name(old)
+                os.replace(old, target)
+                backups.append(target)
+            elif old != mcap_path:
+                os.remove(old)
     os.replace(os.path.join(tmp_dir, mcap_name), mcap_path)
+    bm.sync_directory(bag_dir)
     os.replace(os.path.join(tmp_dir, bm.METADATA_FILENAME), metadata_path)
+    bm.sync_directory(bag_dir)
     shutil.rmtree(tmp_dir, ignore_errors=True)
     metadata.bag_size = directory_size(bag_dir)
     return RepairReport(bag_dir=bag_dir, mcap_file=mcap_name, action='repaired', scan=scan,
