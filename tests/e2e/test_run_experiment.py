@@ -132,3 +132,35 @@ def test_bad_options_fail_before_any_node_starts(tmp_path):
     assert result.returncode == 2
     assert '/nonexistent.yaml' in result.stderr and 'does not exist' in result.stderr
     assert not (tmp_path / 'y').exists()
+
+
+# -- the recorded data checked from outside (issue 19: recorded_checks reads with rosbags)
+
+def test_graph_bag_velocities_integrate_to_the_recorded_positions(bags):
+    """/joint_states velocities and /ompr/tool_twist are means over the period (P19): their
+    trapezoid integral by header stamp equals the recorded change of position."""
+    from recorded_checks import velocity_integral_residuals
+    for strategy, (bag, _) in bags.items():
+        for part, (error, allowed) in velocity_integral_residuals(bag, 1e-3).items():
+            assert (error <= allowed).all(), (strategy, part, error.tolist(),
+                                              allowed.tolist())
+            assert (allowed < 1e-5).all(), (strategy, part, allowed.tolist())
+
+
+def test_graph_bag_header_stamps_are_sim_time_from_zero(bags):
+    """One time base for every header stamp: the plant's simulated clock (what /clock
+    says), 0 for the latched messages that exist before the run (docs/bags.md)."""
+    from recorded_checks import header_stamps, read_messages
+    bag, _ = bags['pid']
+    messages = read_messages(bag)
+    duration = max(header_stamps(msg)[0] for topic, msg in messages
+                   if topic == '/joint_states')
+    assert duration == 2_500_000_000                # 2 s of reference + 0.5 s settle
+    latched = {'/ompr/run_description', '/ompr/task_reference', '/ompr/path',
+               '/ompr/joint_reference'}
+    for topic, msg in messages:
+        stamps = header_stamps(msg)
+        if topic in latched:
+            assert stamps[0] == 0, (topic, stamps[0])
+        assert all(0 <= s <= duration for s in stamps), (topic, min(stamps), max(stamps))
+    assert latched <= {topic for topic, _ in messages}

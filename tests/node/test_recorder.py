@@ -1,6 +1,7 @@
 """recorder node in-process: a publisher node and the recorder -> a bag with every message."""
 
 import os
+import time
 
 import pytest
 import rclpy
@@ -174,9 +175,12 @@ def test_records_every_message(ros_context, spin_until, tmp_path, capture):
     assert on_disk.topic('/clock').offered_qos_profiles[0].reliability == 'best_effort'
     assert on_disk.topic('/ompr/run_description').offered_qos_profiles == \
         [offered_profile(i.qos_profile) for i in description_info]
-    assert on_disk.custom_data == {'run_id': 'arc_pid', 'strategy': 'pid', 'path': 'arc',
-                                   'mode': 'lockstep', 'seed': '11', 'control_rate': '1000.0',
-                                   'recorder': 'ompr_experiments recorder'}
+    custom = dict(on_disk.custom_data)
+    wall_start = int(custom.pop('start_wall_time_ns'))         # header stamps are sim time
+    assert abs(wall_start - time.time_ns()) < 3600e9
+    assert custom == {'run_id': 'arc_pid', 'strategy': 'pid', 'path': 'arc',
+                      'mode': 'lockstep', 'seed': '11', 'control_rate': '1000.0',
+                      'recorder': 'ompr_experiments recorder'}
     # the run description: the published (latched) one is the stored one
     (_, raw), = messages['/ompr/run_description']
     assert deserialize_message(raw, RunDescription) == described[0]

@@ -1,6 +1,6 @@
 # Description of one experiment run, stored in every bag (latched).
 
-std_msgs/Header header           # stamp: wall time at the start of the run
+std_msgs/Header header           # stamp: 0, the sim time of the run's start (docs/bags.md, "Time base")
 string run_id                    # unique name of the run, e.g. "arc_ff_ccc_20261213T101500"
 string strategy                  # control strategy: "pid", "ccc", "ff_ccc", ...
 string path                      # path preset or "csv:<file>"

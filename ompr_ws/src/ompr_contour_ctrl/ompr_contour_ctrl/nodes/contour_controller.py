@@ -247,7 +247,9 @@ class ContourControllerNode(Node):
         self.faulted = True
         self.get_logger().error(text)
         fault = Fault()
-        fault.header.stamp = self.get_clock().now().to_msg()
+        # sim time of step k: a bag's header stamps are all on the plant's clock (bags.md)
+        fault.header.stamp.sec, fault.header.stamp.nanosec = divmod(
+            max(int(k), 0) * self.period_ns, 1_000_000_000)
         fault.node = self.get_name()
         fault.severity = Fault.SEVERITY_HOLD
         fault.code = code

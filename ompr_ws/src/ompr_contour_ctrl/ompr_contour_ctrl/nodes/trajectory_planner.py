@@ -102,10 +102,10 @@ class TrajectoryPlanner(Node):
         self._reference_publisher = self.create_publisher(
             TaskReference, TASK_REFERENCE_TOPIC, LATCHED_QOS)
         self._path_publisher = self.create_publisher(PathMsg, PATH_TOPIC, LATCHED_QOS)
-        stamp = self.get_clock().now().to_msg()
+        # stamp 0 (the default): sim time, the reference exists before the run (bags.md)
         samples = self.plan.samples
-        self.task_reference = task_reference_from_samples(samples, stamp)
-        self.path_message = path_from_samples(samples, stamp)
+        self.task_reference = task_reference_from_samples(samples)
+        self.path_message = path_from_samples(samples)
         self._reference_publisher.publish(self.task_reference)
         self._path_publisher.publish(self.path_message)
         spec = self.plan.spec

@@ -137,8 +137,9 @@ def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', version
             bag.write_message(topic, info.type, message, log_time, log_time,
                               [info.offered_profile()])
 
+        # header stamps on the simulated clock: 0 for what exists before the run (bags.md)
         bag.write_run_description(
-            {'header': _header(start), 'run_id': run_id, 'strategy': run['strategy'],
+            {'header': _header(0), 'run_id': run_id, 'strategy': run['strategy'],
              'path': run['path'], 'mode': 'batch', 'seed': int(run['seed']),
              'control_rate': float(run['control_rate']),
              'robot_file': run.get('robot_file') or '', 'robot_yaml': robot_yaml,
@@ -146,9 +147,9 @@ def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', version
              'versions_yaml': versions_yaml}, log_time=start,
             offered_qos_profiles=[GRAPH_TOPICS_BY_NAME['/ompr/run_description']
                                   .offered_profile()])
-        write('/ompr/task_reference', task_reference(data.task, start), start)
-        write('/ompr/path', path_message(data.task, start), start)
-        write('/ompr/joint_reference', joint_reference(data.joints, start), start)
+        write('/ompr/task_reference', task_reference(data.task, 0), start)
+        write('/ompr/path', path_message(data.task, 0), start)
+        write('/ompr/joint_reference', joint_reference(data.joints, 0), start)
 
         names = list(AXIS_NAMES)
         quats = quaternions(extras['tool_rotation'])

@@ -309,6 +309,7 @@ class Recorder(Node):
         if control_rate:
             custom['control_rate'] = repr(float(control_rate))
         custom['recorder'] = 'ompr_experiments recorder'
+        custom['start_wall_time_ns'] = str(time.time_ns())   # header stamps are sim time
 
         # streams first (type checks), then the bag (which creates the directory)
         resolved = []
@@ -332,8 +333,8 @@ class Recorder(Node):
         # the run description: published latched, and stored in the bag
         from ompr_msgs.msg import RunDescription
         description = RunDescription()
-        wall = time.time_ns()               # RunDescription: wall time at the start of the run
-        description.header.stamp.sec, description.header.stamp.nanosec = divmod(wall, 10 ** 9)
+        # header stamp 0: the run's sim time at its start (every header stamp of a bag is on
+        # the plant's clock, docs/bags.md); the wall-clock start is in the bag's custom_data
         description.run_id = run_id
         description.strategy = strategy
         description.path = path

@@ -103,7 +103,8 @@ class SerialInverseSolver(Node):
             self._reject('invalid_task_reference', 'task reference %r rejected, nothing '
                          'published on %s: %s' % (task.path_name, JOINT_TOPIC, error))
             return
-        out = joint_samples_to_msg(joints, stamp=self.get_clock().now().to_msg())
+        # stamp 0: it exists before the run, whose clock is the plant's sim time (bags.md)
+        out = joint_samples_to_msg(joints)
         self._joint_pub.publish(out)
         self.solved_count += 1
         cond = joints.jacobian_condition
@@ -117,8 +118,7 @@ class SerialInverseSolver(Node):
         self.rejected_count += 1
         self.get_logger().error(text)
         fault = Fault()
-        fault.header.stamp = self.get_clock().now().to_msg()
-        fault.header.frame_id = 'world'
+        fault.header.frame_id = 'world'             # stamp 0: before the run (bags.md)
         fault.node = self.get_fully_qualified_name()
         fault.severity = Fault.SEVERITY_STOP
         fault.code = code
