@@ -5,7 +5,7 @@
 #                             --strategy <pid|ccc|ff_ccc|ff_ccc_ilc> --out DIR
 #                             [--duration S] [--passes N] [--rate HZ]
 #                             [--mode lockstep|realtime] [--seed N] [--params FILE] [--quiet]
-#                             [--compose]
+#                             [--compose] [--profile ideal|prototype|FILE]
 #
 # Every node is started with `ros2 run` (the real ros2cli where present, else the project's
 # fallback), each in a process group of its own: recorder, trajectory_planner,
@@ -20,13 +20,15 @@
 # (`ros2 run ompr_experiments plant_and_controller`, log plant_and_controller.log): the
 # same nodes, topics and bag, a faster lock-step exchange (docs/performance.md); a
 # failure of either node stops both, the plant braking first.
+# --profile NAME: the plant profile (ompr_sim_plant/config/profiles: ideal, the default, or
+# prototype, the imperfections of a real OMPR; or a parameter file), under --params.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 2; }
+usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 2; }
 
 PATH_NAME="" STRATEGY="" OUT="" DURATION="" PASSES="" RATE=1000 MODE=lockstep SEED=0 PARAMS="" QUIET=0
-COMPOSE=0
+COMPOSE=0 PROFILE=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --path) PATH_NAME="${2:?}"; shift 2 ;;
@@ -40,6 +42,7 @@ while [[ $# -gt 0 ]]; do
     --params) PARAMS="${2:?}"; shift 2 ;;
     --quiet) QUIET=1; shift ;;
     --compose) COMPOSE=1; shift ;;
+    --profile) PROFILE="${2:?}"; shift 2 ;;
     -h|--help) usage ;;
     *) echo "run_experiment: error: unknown option $1" >&2; usage ;;
   esac
@@ -63,6 +66,7 @@ PREPARE=(python -m ompr_experiments.cli.prepare_run --path "$PATH_NAME" --strate
 [[ -n "$DURATION" ]] && PREPARE+=(--duration "$DURATION")
 [[ -n "$PASSES" ]] && PREPARE+=(--passes "$PASSES")
 [[ -n "$PARAMS" ]] && PREPARE+=(--params "$PARAMS")
+[[ -n "$PROFILE" ]] && PREPARE+=(--profile "$PROFILE")
 ASSIGNMENTS="$("${PREPARE[@]}")" || { rm -rf "$WORK"; exit 2; }
 eval "$ASSIGNMENTS"                      # ROBOT_FILE, GAINS_FILE, BAG_DIR
 PARAM_FILES=(--params-file "$WORK/run.yaml")

@@ -3,7 +3,7 @@
 # through the node graph with scripts/run_experiment.sh and recorded as an MCAP bag.
 #
 #   scripts/run_paper_experiments.sh [--out DIR] [--quick] [--rate HZ] [--seed N] [--domain ID]
-#                                    [--compose]
+#                                    [--compose] [--profile ideal|prototype|FILE]
 #
 # Writes DIR/bags/<path>_<strategy>/ (one bag per run), DIR/results.json,
 # DIR/results.md (our figures beside the paper's) and DIR/figures/ (contour error per
@@ -15,10 +15,14 @@
 # env.sh's shared default 77), so another graph on the machine cannot cross-talk with them;
 # --domain ID chooses one. --compose: every run with the plant and the controller in one
 # process (run_experiment.sh --compose: the same bags and results, faster).
+# --profile NAME: every run with that plant profile (run_experiment.sh --profile); for a
+# profile other than ideal the script then prints its table beside the ideal profile's
+# (simulated in batch mode) and the paper's, with the velocity errors under each
+# definition (DIR/profile_results.md, .json; python -m ompr_experiments.profile_report).
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN= COMPOSE=()
+OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN= COMPOSE=() PROFILE=
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --out) OUT="${2:?}"; shift 2 ;;
@@ -27,7 +31,8 @@ while [[ $# -gt 0 ]]; do
     --seed) SEED="${2:?}"; shift 2 ;;
     --domain) DOMAIN="${2:?}"; shift 2 ;;
     --compose) COMPOSE=(--compose); shift ;;
-    -h|--help) sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --profile) PROFILE="${2:?}"; shift 2 ;;
+    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_paper_experiments: error: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -61,6 +66,17 @@ if compgen -G "$OUT/bags/*" >/dev/null; then
 fi
 CONFIG="$(python -c 'from ompr_experiments.paper import default_config_file as f; print(f())')"
 QUICK_FLAG=(); [[ $QUICK == 1 ]] && QUICK_FLAG=(--quick)
+PROFILE_FLAG=(); [[ -n $PROFILE ]] && PROFILE_FLAG=(--profile "$PROFILE")
+if [[ -n $PROFILE ]]; then      # a bad profile: exit 2 before the first run
+  python - "$PROFILE" <<'EOF' || exit 2
+import sys
+from ompr_experiments.cli.prepare_run import RunConfigError, load_profile
+try:
+    load_profile(sys.argv[1])
+except RunConfigError as error:
+    sys.exit('run_paper_experiments: error: %s' % error)
+EOF
+fi
 # One parameter file per path (the planner's overrides of the matrix), and the run list.
 mapfile -t RUNS < <(python -m ompr_experiments.paper plan --config "$CONFIG" \
                      --params-dir "$OUT/params" "${QUICK_FLAG[@]}")
@@ -74,7 +90,8 @@ for run in "${RUNS[@]}"; do
   t0=$SECONDS
   if ! "$REPO/scripts/run_experiment.sh" --path "$path" --strategy "$strategy" \
         --out "$OUT/bags/${path}_${strategy}" --rate "$RATE" --seed "$SEED" \
-        --params "$params" --quiet "${COMPOSE[@]}" >"$OUT/bags/${path}_${strategy}.log" 2>&1; then
+        --params "$params" --quiet "${COMPOSE[@]}" "${PROFILE_FLAG[@]}" \
+        >"$OUT/bags/${path}_${strategy}.log" 2>&1; then
     echo "FAILED"
     cat "$OUT/bags/${path}_${strategy}.log" >&2
     exit 1
@@ -87,5 +104,11 @@ ros2 run ompr_experiments bag_tool compare "$OUT"/bags/*_*/ --config "$CONFIG" \
 echo
 cat "$OUT/results.md"
 echo
+if [[ -n $PROFILE && $PROFILE != ideal ]]; then
+  echo "run_paper_experiments: profile $PROFILE beside the ideal profile (batch mode) and the paper"
+  python -m ompr_experiments.profile_report --profile "$PROFILE" --bags "$OUT/bags" \
+    --config "$CONFIG" --rate "$RATE" --seed "$SEED" "${QUICK_FLAG[@]}" \
+    --json "$OUT/profile_results.json" --markdown "$OUT/profile_results.md"
+fi
 echo "run_paper_experiments: ${#RUNS[@]} runs in $((SECONDS - started)) s wall;" \
      "bags in $OUT/bags, figures in $OUT/figures"

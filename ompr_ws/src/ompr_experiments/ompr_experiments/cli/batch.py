@@ -2,6 +2,7 @@
 
     ros2 run ompr_experiments batch --path arc --strategy ff_ccc --out DIR
         [--duration S] [--rate HZ] [--seed N] [--params FILE] [--passes N] [--no-bag]
+        [--profile NAME]
 
 The options and parameter files are those of scripts/run_experiment.sh and are checked by
 the same code (ompr_experiments.cli.prepare_run): a problem is reported naming the
@@ -41,13 +42,13 @@ def node_parameters(run, user):
 
 
 def batch_parameters(path, strategy, out, *, duration=None, passes=None, rate=1000.0,
-                     seed=0, params=None):
+                     seed=0, params=None, profile=None):
     """The per-node parameters of a batch run given run_experiment.sh's options, checked
     by prepare_run exactly as for the graph (RunConfigError naming the problem)."""
     from ompr_experiments.cli.prepare_run import load_parameter_file, prepare
     options = argparse.Namespace(path=path, strategy=strategy, out=out, duration=duration,
                                  passes=passes, rate=rate, mode='lockstep', seed=seed,
-                                 params=params)
+                                 params=params, profile=profile)
     run, _, _ = prepare(options)
     user = load_parameter_file(params) if params else {}
     run.pop('recorder', None)
@@ -70,6 +71,8 @@ def build_parser():
     parser.add_argument('--rate', type=float, default=1000.0, help='control rate, Hz')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--params', help='ROS 2 parameter file, as for run_experiment.sh')
+    parser.add_argument('--profile', help='plant profile: ideal (default), prototype or a '
+                                          '.yaml file, as for run_experiment.sh')
     parser.add_argument('--no-bag', action='store_true',
                         help='only results.json (no bag: for quick sweeps)')
     parser.add_argument('--quiet', action='store_true')
@@ -84,7 +87,8 @@ def main(argv=None):
     try:
         parameters = batch_parameters(args.path, args.strategy, args.out,
                                       duration=args.duration, passes=args.passes,
-                                      rate=args.rate, seed=args.seed, params=args.params)
+                                      rate=args.rate, seed=args.seed, params=args.params,
+                                      profile=args.profile)
     except RunConfigError as error:
         print('batch: error: %s' % error, file=sys.stderr)
         return 2

@@ -2,7 +2,7 @@
 
     python -m ompr_experiments.cli.prepare_run --path arc --strategy ff_ccc --out DIR \\
         [--duration S] [--passes N] [--rate HZ] [--mode lockstep|realtime] [--seed N] \\
-        [--params FILE] --write RUN_PARAMS.yaml
+        [--params FILE] [--profile NAME] --write RUN_PARAMS.yaml
 
 Used by scripts/run_experiment.sh before any node starts. Every problem is reported with
 what is wrong and where (option, file, key) and exit status 2; nothing is written then.
@@ -72,6 +72,22 @@ def load_parameter_file(path):
     except yaml.YAMLError as error:
         raise RunConfigError('%s: not valid YAML: %s' % (path, str(error).replace('\n', ' ')))
     return _node_parameters(data or {}, path)
+
+
+def load_profile(name):
+    """({node: {name: value}}, file) of a plant profile (ompr_sim_plant.core.profiles: a
+    shipped name such as 'prototype', or a .yaml file), checked like a --params file; a
+    profile may not use a /** section (it would reach every node)."""
+    from ompr_sim_plant.core.profiles import ProfileError, profile_file
+    try:
+        path = str(profile_file(name))
+    except ProfileError as error:
+        raise RunConfigError(str(error)) from None
+    values = load_parameter_file(path)
+    if '**' in values:
+        raise RunConfigError('%s: /**: a profile sets node sections only' % path)
+    _check_node_parameters(values, path)
+    return values, path
 
 
 def _merged(params, node):
@@ -202,6 +218,11 @@ def prepare(options):
         run['trajectory_planner']['duration'] = float(options.duration)
     if options.passes is not None:
         run['trajectory_planner']['passes'] = int(options.passes)
+    # fidelity: the plant profile is a layer under the run's values (and the user's file)
+    if getattr(options, 'profile', None):
+        profile, _ = load_profile(options.profile)
+        for node, values in profile.items():
+            run[node] = dict(values, **run.get(node, {}))
     return run, robot_file, gains_file
 
 
@@ -216,6 +237,8 @@ def main(argv=None):
     parser.add_argument('--mode', default='lockstep')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--params')
+    parser.add_argument('--profile', help='plant profile: ideal (default), prototype or a '
+                                          '.yaml file (ompr_sim_plant config/profiles)')
     parser.add_argument('--write', required=True, help='the run parameter file to write')
     options = parser.parse_args(argv)
     try:

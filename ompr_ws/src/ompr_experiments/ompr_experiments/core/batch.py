@@ -55,7 +55,8 @@ def run_steps(reference_duration, settle_time, period):
 PLANT_OPTION_PARAMETERS = ('inner_steps', 'dynamics_interval', 'mass_scale', 'mismatch_std',
                            'encoder_resolution', 'position_noise_std', 'velocity_noise_std',
                            'disturbance_force', 'disturbance_std', 'disturbance_amplitude',
-                           'disturbance_frequency', 'friction_scale', 'friction_velocity')
+                           'disturbance_frequency', 'friction_scale', 'friction_velocity',
+                           'transmission_stiffness', 'command_latency')
 # Planner parameters that are not path parameters.
 _PLANNER_NON_PATH = ('path', 'presets_file', 'use_sim_time')
 

@@ -26,23 +26,27 @@ __all__ = ['DEFINITIONS', 'period_of', 'reference_mean_velocity', 'tool_velocity
            'encoder_tool_motion', 'velocity_error_definitions', 'encoder_contour_errors',
            'data_interval']
 
-# name -> what it measures. "steady" variants leave out the smooth start and stop (ramp_time
-# at each end, docs/assumptions.md A10), where the reference accelerates along the path.
+# name -> what it measures. The paper computes the tool's position and velocity from the
+# axes' measured data through the forward kinematics ("encoder"); the project's own figure
+# uses the true tool ("true", a laser tracker's view). "interval" velocities are position
+# differences over the paper's data interval (20 ms; 40 ms spiral), i.e. the velocity of
+# its sampled positions (a 20 ms / 40 ms moving average); "steady" leaves out the smooth
+# start and stop (ramp_time at each end, docs/assumptions.md A10), where the reference
+# accelerates along the path; "speed" is the error of the speed |v| - |v_ref| in X-Y
+# (a scalar: both columns).
 DEFINITIONS = {
-    'period_mean': 'true tool velocity (the mean over each 1 ms period) minus the '
-                   "reference's mean over the same period, every period (the project's "
-                   'figure, metrics.run_metrics)',
-    'sampled': 'the same, sampled at the paper\'s data interval (20 ms; 40 ms spiral)',
+    'true_period': 'true tool velocity (mean over each 1 ms period) - reference, every '
+                   "period (the project's figure, metrics.run_metrics)",
     'encoder_sampled': 'tool velocity from the measured joint positions and velocities '
-                       'through the forward kinematics (the paper\'s words), sampled at the '
-                       'data interval, minus the reference velocity',
-    'interval_difference': 'tool displacement over one data interval / the interval '
-                           '(the velocity of 20 ms / 40 ms position samples) minus the '
-                           "reference's over the same interval",
-    'speed': 'error of the speed |v| - |v_ref| (scalar; both columns) of the interval '
-             'difference velocities',
-    'steady_interval_difference': 'interval_difference without the start and stop ramps',
-    'steady_speed': 'speed without the start and stop ramps',
+                       'through the forward kinematics, sampled at the data interval, - '
+                       "the reference's mean over the period (the paper's words, read "
+                       'literally)',
+    'encoder_interval': 'tool positions from the measured joints, differenced over the data '
+                        'interval, - the reference\'s over the same interval',
+    'true_interval': 'true tool positions differenced over the data interval - reference',
+    'encoder_interval_steady': 'encoder_interval without the start and stop ramps',
+    'encoder_interval_speed': 'speed error of encoder_interval',
+    'encoder_interval_speed_steady': 'encoder_interval_speed without the ramps',
 }
 
 
@@ -124,6 +128,27 @@ def _steady(data, t):
     return (t >= t0 + ramp - 1e-9) & (t <= t1 - ramp + 1e-9)
 
 
+def _interval_velocity(data, position, step):
+    """(stamps (M,), velocity (M, 3), reference velocity (M, 3)) of positions differenced
+    over `step` periods, at the data-interval samples that have one `step` before."""
+    t = np.asarray(data.tool_time, dtype=float)
+    period = period_of(data)
+    k = np.round((t - t[0]) / period).astype(np.int64)
+    at = {int(kk): i for i, kk in enumerate(k)}
+    ends = [i for i in np.flatnonzero(k % step == 0) if int(k[i]) - step in at]
+    b = np.array(ends, dtype=np.int64)
+    a = np.array([at[int(k[i]) - step] for i in ends], dtype=np.int64)
+    span = (t[b] - t[a])[:, None]
+    ref_now, _ = reference_at(data.task, t[b])
+    ref_before, _ = reference_at(data.task, t[a])
+    return t[b], (position[b] - position[a]) / span, (ref_now - ref_before) / span
+
+
+def _speed(v, v_ref):
+    e = np.linalg.norm(v[:, :2], axis=1) - np.linalg.norm(v_ref[:, :2], axis=1)
+    return np.column_stack([e, e])
+
+
 def velocity_error_definitions(data, interval=None, robot=None, encoder=None):
     """{definition: (max |error X|, max |error Y|) in mm/s} for the DEFINITIONS.
 
@@ -139,34 +164,22 @@ def velocity_error_definitions(data, interval=None, robot=None, encoder=None):
     """
     interval = data_interval(data) if interval is None else float(interval)
     t = np.asarray(data.tool_time, dtype=float)
-    period = period_of(data)
-    out = {}
-    dv = tool_velocity_errors(data)
-    out['period_mean'] = dv
-    idx, step = _interval_samples(data, interval)
-    out['sampled'] = dv[idx]
-    _, ref_velocity = reference_at(data.task, t[idx])
+    step = max(1, int(round(interval / period_of(data))))
     if encoder is None:
         encoder = encoder_tool_motion(data, robot)
-    out['encoder_sampled'] = encoder[1][idx] - ref_velocity
-    # displacement over one interval: samples idx[j] and the one `step` periods earlier
-    pos = np.asarray(data.tool_position, dtype=float)
-    k = np.round((t - t[0]) / period).astype(np.int64)
-    at = {int(kk): i for i, kk in enumerate(k)}
-    pairs = [(at[int(k[i]) - step], i) for i in idx if int(k[i]) - step in at]
-    a = np.array([p[0] for p in pairs], dtype=np.int64)
-    b = np.array([p[1] for p in pairs], dtype=np.int64)
-    span = (t[b] - t[a])[:, None]
-    ref_now, _ = reference_at(data.task, t[b])
-    ref_before, _ = reference_at(data.task, t[a])
-    v = (pos[b] - pos[a]) / span
-    v_ref = (ref_now - ref_before) / span
-    out['interval_difference'] = v - v_ref
-    speed = (np.linalg.norm(v[:, :2], axis=1) - np.linalg.norm(v_ref[:, :2], axis=1))
-    out['speed'] = np.column_stack([speed, speed])
-    steady = _steady(data, t[b])
-    out['steady_interval_difference'] = out['interval_difference'][steady]
-    out['steady_speed'] = out['speed'][steady]
+    out = {'true_period': tool_velocity_errors(data)}
+    idx, _ = _interval_samples(data, interval)
+    reference = reference_mean_velocity(data.task, t[idx], period_of(data))
+    out['encoder_sampled'] = encoder[1][idx] - reference
+    stamps, v, v_ref = _interval_velocity(data, encoder[0], step)
+    steady = _steady(data, stamps)
+    out['encoder_interval'] = v - v_ref
+    _, v_true, v_true_ref = _interval_velocity(
+        data, np.asarray(data.tool_position, dtype=float), step)
+    out['true_interval'] = v_true - v_true_ref
+    out['encoder_interval_steady'] = out['encoder_interval'][steady]
+    out['encoder_interval_speed'] = _speed(v, v_ref)
+    out['encoder_interval_speed_steady'] = out['encoder_interval_speed'][steady]
     return {name: (float(np.abs(e[:, 0]).max() * 1e3) if e.size else float('nan'),
                    float(np.abs(e[:, 1]).max() * 1e3) if e.size else float('nan'))
             for name, e in out.items()}

@@ -68,6 +68,9 @@ _ARRAY_OPTIONS = {
     'disturbance_frequency': (0.0, 'sinusoidal load disturbance frequency, Hz'),
     'friction_scale': (1.0, 'plant / nominal Coulomb and viscous friction per axis'),
     'friction_velocity': (1e-3, 'Coulomb friction regularisation F_c tanh(v / v_s), m/s / rad/s'),
+    # fidelity (docs/assumptions.md P17): the prototype profile's elastic transmission
+    'transmission_stiffness': (0.0, 'transmission stiffness after the motor encoder, N/m (legs) '
+                                    '/ N*m/rad (heads); 0: rigid'),
 }
 
 # Every parameter the node declares (prepare_run checks parameter files against it before
@@ -75,8 +78,8 @@ _ARRAY_OPTIONS = {
 PARAMETER_NAMES = ('robot_file', 'mode', 'control_rate', 'inner_steps', 'dynamics_interval',
                    'command_timeout', 'startup_timeout', 'republish_period',
                    'expected_subscribers', 'settle_time', 'stale_command_limit', 'brake_time',
-                   'diagnostics_period', 'seed', 'mass_scale', 'mismatch_std') + \
-    tuple(_ARRAY_OPTIONS)
+                   'diagnostics_period', 'seed', 'mass_scale', 'mismatch_std',
+                   'command_latency') + tuple(_ARRAY_OPTIONS)
 
 
 def _float_range(lo, hi):
@@ -116,6 +119,7 @@ class ServoPlantNode(Node):
             control_period=self.T, inner_steps=p('inner_steps').value, seed=p('seed').value,
             dynamics_interval=p('dynamics_interval').value,
             mass_scale=p('mass_scale').value, mismatch_std=p('mismatch_std').value,
+            command_latency=p('command_latency').value,
             **{name: list(p(name).value) for name in _ARRAY_OPTIONS})
         robot_file = p('robot_file').value or None
         self.robot = load_robot(robot_file)
@@ -235,6 +239,10 @@ class ServoPlantNode(Node):
         d('mismatch_std', 0.0, ParameterDescriptor(
             description='Random (seeded) relative spread of mass and friction', read_only=True,
             floating_point_range=_float_range(0.0, 0.49)))
+        d('command_latency', 0, ParameterDescriptor(             # fidelity, P18
+            description='Control periods between a command and the drives applying it '
+                        '(fieldbus and drive cycle; lock-step too)', read_only=True,
+            integer_range=_int_range(0, 1000)))
         for name, (default, text) in _ARRAY_OPTIONS.items():
             d(name, [float(default)] * len(AXIS_NAMES), ParameterDescriptor(
                 description=text + ' (5 values, %s)' % ', '.join(AXIS_NAMES),
