@@ -6,7 +6,8 @@
 #                                    [--compose] [--profile ideal|prototype|FILE]
 #
 # Writes DIR/bags/<path>_<strategy>/ (one bag per run), DIR/results.json,
-# DIR/results.md (our figures beside the paper's) and DIR/figures/ (contour error per
+# DIR/results.md (our figures beside the paper's), DIR/report.html (the same, interactive
+# and self-contained: docs/visualising.md) and DIR/figures/ (contour error per
 # path, X/Y velocity errors, branch driving forces: the paper's Figs. 11-19), and prints
 # the results table. --quick runs the first quarter of each path at the same speeds.
 # Default DIR: out. The experiment matrix lives in
@@ -14,11 +15,16 @@
 # their own (a free id, held with the tests' lock files /tmp/ompr_ros_domain_ID.lock, never
 # env.sh's shared default 77), so another graph on the machine cannot cross-talk with them;
 # --domain ID chooses one. --compose: every run with the plant and the controller in one
-# process (run_experiment.sh --compose: the same bags and results, faster).
+# process (run_experiment.sh --compose: the same bags and results, faster). The runs use
+# the matrix's timing (a smooth start and stop, as run_experiment.sh's default for these
+# paths); the --quick runs are shorter than the paper's, and `bag_tool compare` says so
+# beside the table. Bad options: exit 2 (the first run's check names them). Ctrl-C or
+# SIGTERM stops the run going on (its bag is kept, marked incomplete) and the matrix:
+# exit 130 / 143, the bags of the finished runs kept.
 # --profile NAME: every run with that plant profile (run_experiment.sh --profile); for a
-# profile other than ideal the script then prints its table beside the ideal profile's
-# (simulated in batch mode) and the paper's, with the velocity errors under each
-# definition (DIR/profile_results.md, .json; python -m ompr_experiments.profile_report).
+# profile other than ideal the table is then printed beside the ideal profile's (batch
+# mode: the same trajectories as the graph) and the paper's, with the velocity errors under
+# each definition (DIR/profile_results.md, .json; python -m ompr_experiments.profile_report).
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -32,7 +38,7 @@ while [[ $# -gt 0 ]]; do
     --domain) DOMAIN="${2:?}"; shift 2 ;;
     --compose) COMPOSE=(--compose); shift ;;
     --profile) PROFILE="${2:?}"; shift 2 ;;
-    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,27p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_paper_experiments: error: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -67,48 +73,61 @@ fi
 CONFIG="$(python -c 'from ompr_experiments.paper import default_config_file as f; print(f())')"
 QUICK_FLAG=(); [[ $QUICK == 1 ]] && QUICK_FLAG=(--quick)
 PROFILE_FLAG=(); [[ -n $PROFILE ]] && PROFILE_FLAG=(--profile "$PROFILE")
-if [[ -n $PROFILE ]]; then      # a bad profile: exit 2 before the first run
-  python - "$PROFILE" <<'EOF' || exit 2
-import sys
-from ompr_experiments.cli.prepare_run import RunConfigError, load_profile
-try:
-    load_profile(sys.argv[1])
-except RunConfigError as error:
-    sys.exit('run_paper_experiments: error: %s' % error)
-EOF
-fi
 # One parameter file per path (the planner's overrides of the matrix), and the run list.
 mapfile -t RUNS < <(python -m ompr_experiments.paper plan --config "$CONFIG" \
                      --params-dir "$OUT/params" "${QUICK_FLAG[@]}")
 
 started=$SECONDS
 n=0
+CHILD="" INTERRUPTED=""
+# A signal stops the run going on (run_experiment.sh stops its graph and keeps its bag);
+# SIGTERM for both: a background job of a script starts with SIGINT ignored.
+trap 'INTERRUPTED=130; [[ -z $CHILD ]] || kill -TERM "$CHILD" 2>/dev/null || true' INT
+trap 'INTERRUPTED=143; [[ -z $CHILD ]] || kill -TERM "$CHILD" 2>/dev/null || true' TERM
 for run in "${RUNS[@]}"; do
   read -r path strategy params <<<"$run"
   n=$((n + 1))
   printf '[%d/%d] %-6s %-6s ' "$n" "${#RUNS[@]}" "$path" "$strategy"
   t0=$SECONDS
-  if ! "$REPO/scripts/run_experiment.sh" --path "$path" --strategy "$strategy" \
-        --out "$OUT/bags/${path}_${strategy}" --rate "$RATE" --seed "$SEED" \
-        --params "$params" --quiet "${COMPOSE[@]}" "${PROFILE_FLAG[@]}" \
-        >"$OUT/bags/${path}_${strategy}.log" 2>&1; then
-    echo "FAILED"
-    cat "$OUT/bags/${path}_${strategy}.log" >&2
-    exit 1
+  log="$OUT/bags/${path}_${strategy}.log"
+  "$REPO/scripts/run_experiment.sh" --path "$path" --strategy "$strategy" \
+    --out "$OUT/bags/${path}_${strategy}" --rate "$RATE" --seed "$SEED" \
+    --params "$params" --quiet "${COMPOSE[@]}" "${PROFILE_FLAG[@]}" >"$log" 2>&1 &
+  CHILD=$!
+  rc=0
+  while :; do                           # (a trapped signal interrupts wait: wait again)
+    wait "$CHILD" && rc=0 || rc=$?
+    kill -0 "$CHILD" 2>/dev/null || break
+  done
+  CHILD=""
+  if [[ -n $INTERRUPTED || $rc == 130 || $rc == 143 ]]; then
+    echo "interrupted"
+    echo "run_paper_experiments: interrupted: the bags of the runs before are kept;" \
+         "$OUT/bags/${path}_${strategy} holds the interrupted run (incomplete)" >&2
+    exit "${INTERRUPTED:-$rc}"
   fi
-  echo "$(tail -n 1 "$OUT/bags/${path}_${strategy}.log")  ($((SECONDS - t0)) s)"
+  if [[ $rc != 0 ]]; then
+    echo "FAILED"
+    cat "$log" >&2
+    exit $(( rc == 2 ? 2 : 1 ))
+  fi
+  echo "$(tail -n 1 "$log")  ($((SECONDS - t0)) s)"
 done
+trap - INT TERM
 
 ros2 run ompr_experiments bag_tool compare "$OUT"/bags/*_*/ --config "$CONFIG" \
   --json "$OUT/results.json" --markdown "$OUT/results.md" --figures "$OUT/figures"
+ros2 run ompr_experiments bag_tool html "$OUT"/bags/*_*/ --config "$CONFIG" \
+  --out "$OUT/report.html" >/dev/null
 echo
 cat "$OUT/results.md"
 echo
 if [[ -n $PROFILE && $PROFILE != ideal ]]; then
-  echo "run_paper_experiments: profile $PROFILE beside the ideal profile (batch mode) and the paper"
+  echo "run_paper_experiments: profile $PROFILE beside the ideal profile (batch) and the paper"
   python -m ompr_experiments.profile_report --profile "$PROFILE" --bags "$OUT/bags" \
     --config "$CONFIG" --rate "$RATE" --seed "$SEED" "${QUICK_FLAG[@]}" \
     --json "$OUT/profile_results.json" --markdown "$OUT/profile_results.md"
+  echo
 fi
 echo "run_paper_experiments: ${#RUNS[@]} runs in $((SECONDS - started)) s wall;" \
-     "bags in $OUT/bags, figures in $OUT/figures"
+     "bags in $OUT/bags, figures in $OUT/figures, report $OUT/report.html"

@@ -1,22 +1,16 @@
 """Plant profiles (ompr_sim_plant config/profiles): found by name or file, merged under the
 run's values and the user's parameter file, checked like a parameter file."""
 
-import argparse
-
 import pytest
 import yaml
 
-from ompr_experiments.cli.prepare_run import RunConfigError, load_profile, prepare
+from ompr_experiments.cli.prepare_run import RunConfigError, load_profile, prepare, run_options
 from ompr_sim_plant.core.plant import PlantOptions
 from ompr_sim_plant.core.profiles import ProfileError, available_profiles, profile_file
 
 
 def _options(tmp_path, **kwargs):
-    values = dict(path='arc', strategy='ff_ccc', out=str(tmp_path / 'out'), duration=None,
-                  passes=None, rate=1000.0, mode='lockstep', seed=0, params=None,
-                  profile=None)
-    values.update(kwargs)
-    return argparse.Namespace(**values)
+    return run_options('arc', 'ff_ccc', str(tmp_path / 'out'), **kwargs)
 
 
 def test_shipped_profiles():
@@ -36,8 +30,7 @@ def test_shipped_profiles():
 
 
 def test_profile_is_a_layer_under_the_run_and_the_user_file(tmp_path):
-    run, _, _ = prepare(_options(tmp_path, profile='prototype'))
-    plant = run['servo_plant']
+    plant = prepare(_options(tmp_path, profile='prototype'))['run']['servo_plant']
     assert plant['mass_scale'] == 1.1 and plant['command_latency'] == 1
     assert plant['mode'] == 'lockstep' and plant['seed'] == 0      # the run's own values
     user = tmp_path / 'user.yaml'
@@ -47,7 +40,7 @@ def test_profile_is_a_layer_under_the_run_and_the_user_file(tmp_path):
                               profile='prototype')
     assert merged['servo_plant']['mass_scale'] == 1.3              # the user's file wins
     assert merged['servo_plant']['command_latency'] == 1            # the profile's stays
-    plain, _, _ = prepare(_options(tmp_path))
+    plain = prepare(_options(tmp_path))['run']
     assert 'transmission_stiffness' not in plain['servo_plant']
 
 

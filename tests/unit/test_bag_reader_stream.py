@@ -5,6 +5,7 @@ repeated commands, out-of-order log times across chunks, reordered joint names a
 big-endian CDR (rclpy's path); `bag_tool export` writes the rows that `rosbags` reads."""
 
 import csv
+import json
 import dataclasses
 import math
 import os
@@ -454,6 +455,15 @@ def test_export_rows_are_the_messages_rosbags_reads(which, batch_bag, messy_bag,
     assert len(rows) == task.sample_count
     assert [float(r[0]) for r in rows] == task.time.tolist()
     assert [float(r[3]) for r in rows] == task.position[2::3].tolist()
+    if '/ompr/markers' in expected:       # a row per marker, points as JSON (lengths vary)
+        header, rows = _csv(tmp_path / 'csv' / 'ompr__markers.csv')
+        markers = [m for _, message in expected['/ompr/markers'] for m in message.markers]
+        assert len(rows) == len(markers) > 0
+        column = {name: i for i, name in enumerate(header)}
+        for row, marker in zip(rows, markers):
+            assert (row[column['ns']], int(row[column['id']])) == (marker.ns, marker.id)
+            assert json.loads(row[column['points']]) == [[p.x, p.y, p.z]
+                                                         for p in marker.points]
 
 
 def test_export_of_one_topic_and_bad_requests(messy_bag, tmp_path, capsys):
@@ -461,7 +471,7 @@ def test_export_of_one_topic_and_bad_requests(messy_bag, tmp_path, capsys):
     assert code == 0, printed.err
     assert os.listdir(tmp_path / 'one') == ['ompr__tool_pose.csv']
     code, printed = _export(messy_bag, tmp_path / 'x', capsys, '--topics', '/ompr/nothing')
-    assert code == 1 and 'no message type known for /ompr/nothing' in printed.err
+    assert code == 1 and 'the bag has no topic /ompr/nothing' in printed.err
     code, printed = _export(tmp_path / 'nowhere', tmp_path / 'y', capsys)
     assert code == 1 and 'does not exist' in printed.err
     bag = Bag(tmp_path / 'widths')                        # a later state has more joints

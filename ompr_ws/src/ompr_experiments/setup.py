@@ -11,7 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*')),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/studies', glob('config/studies/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -24,10 +25,13 @@ setup(
     entry_points={
         'console_scripts': [
             'doctor = ompr_experiments.nodes.doctor:main',
-            'recorder = ompr_experiments.nodes.recorder:main',
+            'recorder = ompr_experiments.executables:recorder',
             'bag_tool = ompr_experiments.cli.bag_tool:main',
+            'catalog = ompr_experiments.cli.catalog:main',
             'batch = ompr_experiments.cli.batch:main',
-            'plant_and_controller = ompr_experiments.nodes.plant_and_controller:main',
+            'plant_and_controller = ompr_experiments.executables:plant_and_controller',
+            'marker_publisher = ompr_experiments.executables:marker_publisher',
+            'study = ompr_experiments.cli.study:main',
         ],
     },
 )

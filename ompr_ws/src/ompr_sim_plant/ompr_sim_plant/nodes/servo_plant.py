@@ -13,9 +13,13 @@ Lock-step: state k is published, the command with step_index k is applied over
 [kT, (k+1)T), state k+1 is published; while waiting, state k is republished every
 republish_period; no command within command_timeout: brake, Fault, exit 1. After the
 last reference sample + settle_time: final state, summary, exit 0.
-Real time: a steady wall-clock timer at T steps the plant with the latest command; late,
-missing and stale commands are counted (/diagnostics, log); a command older than
-stale_command_limit makes the plant hold (brake) until fresh commands come again.
+Real time: the same start as lock-step (state 0 is published, and republished, until the
+controller has answered it: the readiness handshake), then a steady wall-clock timer at T
+steps the plant with the latest command. Late and missing commands are deadline misses,
+counted with the stale ones and the worst lateness (/diagnostics, log). The run stops with
+a Fault (brake, exit 1) when the plant has to hold (the latest command is older than
+stale_command_limit: 'realtime_hold') or when more than deadline_miss_limit of the run's
+periods missed their deadline ('deadline_misses').
 Commands with NaN/Inf, a wrong size, an unknown mode or a future step index, and bytes
 that are no ServoCommand at all, are rejected and logged, never applied; older step
 indices are ignored.
@@ -28,8 +32,6 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -39,6 +41,7 @@ from sensor_msgs.msg import JointState
 
 from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, LATCHED,
                                         STREAM, check_parameters, run_node)
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
@@ -58,36 +61,80 @@ FAULT_TOPIC = '/ompr/fault'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 
 _WAITING, _RUNNING, _DONE = 'waiting', 'running', 'done'
-_ARRAY_OPTIONS = {
-    'encoder_resolution': (0.0, 'm (legs) / rad (heads) per encoder count; 0: no quantisation'),
-    'position_noise_std': (0.0, 'measured position noise, m / rad (white Gaussian)'),
-    'velocity_noise_std': (0.0, 'measured velocity noise, m/s / rad/s'),
-    'disturbance_force': (0.0, 'constant load disturbance, N (legs) / N*m (heads)'),
-    'disturbance_std': (0.0, 'random load disturbance per period, N / N*m'),
-    'disturbance_amplitude': (0.0, 'sinusoidal load disturbance amplitude, N / N*m'),
-    'disturbance_frequency': (0.0, 'sinusoidal load disturbance frequency, Hz'),
-    'friction_scale': (1.0, 'plant / nominal Coulomb and viscous friction per axis'),
-    'friction_velocity': (1e-3, 'Coulomb friction regularisation F_c tanh(v / v_s), m/s / rad/s'),
-    # fidelity (docs/assumptions.md P17): the prototype profile's elastic transmission
-    'transmission_stiffness': (0.0, 'transmission stiffness after the motor encoder, N/m (legs) '
-                                    '/ N*m/rad (heads); 0: rigid'),
-}
-
-# Every parameter the node declares (prepare_run checks parameter files against it before
-# any node starts; tests/node/test_unknown_parameters.py keeps it in sync).
-PARAMETER_NAMES = ('robot_file', 'mode', 'control_rate', 'inner_steps', 'dynamics_interval',
-                   'command_timeout', 'startup_timeout', 'republish_period',
-                   'expected_subscribers', 'settle_time', 'stale_command_limit', 'brake_time',
-                   'diagnostics_period', 'seed', 'mass_scale', 'mismatch_std',
-                   'command_latency') + tuple(_ARRAY_OPTIONS)
+_AXES = ', '.join(AXIS_NAMES)
 
 
-def _float_range(lo, hi):
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
+def _per_axis(name, default, description, unit, lo, hi):
+    """A 5-value parameter, one value per axis in AXIS_NAMES order."""
+    return Param(name, [float(default)] * len(AXIS_NAMES),
+                 '%s (5 values: %s)' % (description, _AXES), unit=unit, length=len(AXIS_NAMES),
+                 range=(lo, hi))
 
 
-def _int_range(lo, hi):
-    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+# The node's parameters (declared at once; prepare_run checks parameter files against
+# the table before any node starts; ompr_experiments.cli.catalog lists it).
+PARAMETERS = ParameterTable(NODE_NAME, [
+    Param('robot_file', '', 'Robot description YAML (empty: the ompr_kinematics default)'),
+    Param('mode', 'lockstep', "'lockstep' (wait for the command of every step: "
+          "deterministic) or 'realtime' (wall-clock period, latest command)",
+          choices=('lockstep', 'realtime')),
+    Param('control_rate', 1000.0, 'Command/state exchange rate (a whole number of ns per '
+          'period)', unit='Hz', range=(1.0, 20000.0)),
+    Param('inner_steps', 5, 'Inner integration steps per control period', range=(1, 200)),
+    Param('dynamics_interval', 1, 'Evaluate the leg-space dynamics every this many periods',
+          range=(1, 100)),
+    Param('command_timeout', 5.0, 'Lock-step: wall time to wait for the command of a step '
+          'before the plant brakes, raises a fault and exits 1', unit='s',
+          range=(0.001, 3600.0)),
+    Param('startup_timeout', 60.0, 'Wall time to wait for the joint reference and the '
+          'subscribers, and for the answer to state 0 (0: forever)', unit='s',
+          range=(0.0, 86400.0)),
+    Param('republish_period', 0.1, 'Republish a state that waits for its command this '
+          'often (wall)', unit='s', range=(0.001, 60.0)),
+    Param('expected_subscribers', 1, 'Subscribers of /joint_states to wait for before '
+          'state 0', range=(0, 100)),
+    Param('settle_time', 0.5, 'Sim time simulated after the last reference sample',
+          unit='s', range=(0.0, 3600.0)),
+    Param('stale_command_limit', 0.02, 'Real time: a latest command older than this (sim '
+          'time) makes the plant hold, which stops the run (Fault realtime_hold, exit 1)',
+          unit='s', range=(0.0, 60.0)),
+    Param('deadline_miss_limit', 0.05, "Real time: the largest share of the run's control "
+          'periods whose command may come late (older than the step) or not at all; one '
+          'more stops the run (Fault deadline_misses, exit 1)', range=(0.0, 1.0)),
+    Param('brake_time', 2.0, 'On a fault: sim time at most to brake to rest', unit='s',
+          range=(0.0, 60.0)),
+    Param('diagnostics_period', 1.0, 'Publish /diagnostics this often (wall)', unit='s',
+          range=(0.01, 3600.0)),
+    Param('seed', 0, 'Seed of every random draw of the plant', range=(0, 2 ** 31 - 1)),
+    Param('mass_scale', 1.0, 'Plant / nominal masses and inertias (mismatch)',
+          range=(0.1, 10.0)),
+    Param('mismatch_std', 0.0, 'Random (seeded) relative spread of mass and friction',
+          range=(0.0, 0.49)),
+    _per_axis('encoder_resolution', 0.0, 'Encoder count; 0: no quantisation',
+              'm (legs) / rad (heads)', 0.0, 1.0),
+    _per_axis('position_noise_std', 0.0, 'Measured position noise (white Gaussian)',
+              'm / rad', 0.0, 1.0),
+    _per_axis('velocity_noise_std', 0.0, 'Measured velocity noise', 'm/s / rad/s', 0.0, 10.0),
+    _per_axis('disturbance_force', 0.0, 'Constant load disturbance', 'N (legs) / N*m (heads)',
+              -1e6, 1e6),
+    _per_axis('disturbance_std', 0.0, 'Random load disturbance per period', 'N / N*m',
+              0.0, 1e6),
+    _per_axis('disturbance_amplitude', 0.0, 'Sinusoidal load disturbance amplitude',
+              'N / N*m', 0.0, 1e6),
+    _per_axis('disturbance_frequency', 0.0, 'Sinusoidal load disturbance frequency', 'Hz',
+              0.0, 1e4),
+    _per_axis('friction_scale', 1.0, 'Plant / nominal Coulomb and viscous friction', '',
+              0.0, 10.0),
+    _per_axis('friction_velocity', 1e-3, 'Coulomb friction regularisation F_c tanh(v / v_s)',
+              'm/s / rad/s', 1e-9, 1.0),
+    # fidelity (the prototype profile, docs/assumptions.md P17, P18)
+    _per_axis('transmission_stiffness', 0.0, 'Stiffness of the transmission after the motor '
+              'encoder; 0: rigid', 'N/m (legs) / N*m/rad (heads)', 0.0, 1e12),
+    Param('command_latency', 0, 'Control periods between a command and the drives applying '
+          'it (fieldbus and drive cycle; lock-step too)', range=(0, 1000)),
+])
+PARAMETER_NAMES = PARAMETERS.names
+_ARRAY_OPTIONS = tuple(p.name for p in PARAMETERS if p.length)
 
 
 class ServoPlantNode(Node):
@@ -95,33 +142,30 @@ class ServoPlantNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._declare_parameters()
-        p = self.get_parameter
-        self.mode = p('mode').value
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError("parameter 'mode' must be 'lockstep' or 'realtime', got %r"
-                             % self.mode)
+        values = declare_table(self, PARAMETERS)
+        self.mode = values['mode']
         self.lockstep = self.mode == 'lockstep'
-        rate = p('control_rate').value
+        rate = values['control_rate']
         self.period_ns = int(round(1e9 / rate))
         if abs(self.period_ns * rate - 1e9) > 1e-3:
             raise ValueError("parameter 'control_rate': %g Hz is not a whole number of "
                              "nanoseconds per period" % rate)
         self.T = self.period_ns * 1e-9
-        self.command_timeout = p('command_timeout').value
-        self.startup_timeout = p('startup_timeout').value
-        self.republish_period = p('republish_period').value
-        self.expected_subscribers = p('expected_subscribers').value
-        self.settle_time = p('settle_time').value
-        self.stale_command_limit = p('stale_command_limit').value
-        self.brake_time = p('brake_time').value
+        self.command_timeout = values['command_timeout']
+        self.startup_timeout = values['startup_timeout']
+        self.republish_period = values['republish_period']
+        self.expected_subscribers = values['expected_subscribers']
+        self.settle_time = values['settle_time']
+        self.stale_command_limit = values['stale_command_limit']
+        self.deadline_miss_limit = values['deadline_miss_limit']
+        self.brake_time = values['brake_time']
         options = PlantOptions(
-            control_period=self.T, inner_steps=p('inner_steps').value, seed=p('seed').value,
-            dynamics_interval=p('dynamics_interval').value,
-            mass_scale=p('mass_scale').value, mismatch_std=p('mismatch_std').value,
-            command_latency=p('command_latency').value,
-            **{name: list(p(name).value) for name in _ARRAY_OPTIONS})
-        robot_file = p('robot_file').value or None
+            control_period=self.T, inner_steps=values['inner_steps'], seed=values['seed'],
+            dynamics_interval=values['dynamics_interval'],
+            mass_scale=values['mass_scale'], mismatch_std=values['mismatch_std'],
+            command_latency=values['command_latency'],
+            **{name: list(values[name]) for name in _ARRAY_OPTIONS})
+        robot_file = values['robot_file'] or None
         self.robot = load_robot(robot_file)
         self.plant = ServoPlant(self.robot, options)
 
@@ -160,20 +204,23 @@ class ServoPlantNode(Node):
         self.last_publish = None
         self.next_progress = 1
         self.stats = dict(commands=0, applied=0, rejected=0, ignored_old=0, future=0,
-                          republished=0, late=0, missing=0, stale=0, held=0, overruns=0)
+                          republished=0, late=0, missing=0, stale=0, held=0, overruns=0,
+                          worst_late_steps=0)
+        self.clock_started = None       # real time: wall time of the first timer period
+        self.worst_lag = 0.0            # real time: s the steps fell behind the wall clock
+        self.allowed_misses = None      # real time: deadline misses the run may have
         self.reject_codes = {}
         self.latencies = []
         self.publish_times = {}
         self.latest = None              # real time: the latest valid command
         self.latest_time = None
-        self.holding = False
         self.fault_codes = set()
         self.max_effort = np.zeros(len(AXIS_NAMES))
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         tick = min(0.01, self.republish_period / 2.0, max(self.command_timeout / 10.0, 1e-3))
         self.create_timer(tick, self.on_tick, clock=steady)
-        self.create_timer(p('diagnostics_period').value, self.publish_diagnostics, clock=steady)
+        self.create_timer(values['diagnostics_period'], self.publish_diagnostics, clock=steady)
         self.step_timer = None
         if self.mode == 'realtime':
             self.step_timer = self.create_timer(self.T, self.on_realtime_step, clock=steady,
@@ -184,69 +231,6 @@ class ServoPlantNode(Node):
             'the joint reference and %d subscriber(s) of %s'
             % (self.mode, rate, self.plant.inner_steps, self.plant.h * 1e6, options.seed,
                self.robot.source, self.expected_subscribers, JOINT_STATE_TOPIC))
-
-    # ---------------------------------------------------------------------- parameters
-    def _declare_parameters(self):
-        d = self.declare_parameter
-        d('robot_file', '', ParameterDescriptor(
-            description='Robot description YAML (empty: the ompr_kinematics default)',
-            read_only=True))
-        d('mode', 'lockstep', ParameterDescriptor(
-            description="'lockstep' (wait for the command of every step: deterministic) or "
-                        "'realtime' (wall-clock period, latest command)", read_only=True))
-        d('control_rate', 1000.0, ParameterDescriptor(
-            description='Command/state exchange rate, Hz (a whole number of ns per period)',
-            read_only=True, floating_point_range=_float_range(1.0, 20000.0)))
-        d('inner_steps', 5, ParameterDescriptor(
-            description='Inner integration steps per control period', read_only=True,
-            integer_range=_int_range(1, 200)))
-        d('dynamics_interval', 1, ParameterDescriptor(
-            description='Evaluate the leg-space dynamics every this many periods',
-            read_only=True, integer_range=_int_range(1, 100)))
-        d('command_timeout', 5.0, ParameterDescriptor(
-            description='Lock-step: seconds (wall) to wait for the command of a step before '
-                        'the plant brakes, raises a fault and exits 1', read_only=True,
-            floating_point_range=_float_range(0.001, 3600.0)))
-        d('startup_timeout', 60.0, ParameterDescriptor(
-            description='Seconds (wall) to wait for the joint reference and the subscribers '
-                        '(0: forever)', read_only=True,
-            floating_point_range=_float_range(0.0, 86400.0)))
-        d('republish_period', 0.1, ParameterDescriptor(
-            description='Lock-step: republish the waiting state this often, s (wall)',
-            read_only=True, floating_point_range=_float_range(0.001, 60.0)))
-        d('expected_subscribers', 1, ParameterDescriptor(
-            description='Subscribers of /joint_states to wait for before state 0',
-            read_only=True, integer_range=_int_range(0, 100)))
-        d('settle_time', 0.5, ParameterDescriptor(
-            description='Sim seconds simulated after the last reference sample',
-            read_only=True, floating_point_range=_float_range(0.0, 3600.0)))
-        d('stale_command_limit', 0.02, ParameterDescriptor(
-            description='Real time: a latest command older than this (s of sim time) makes '
-                        'the plant hold', read_only=True,
-            floating_point_range=_float_range(0.0, 60.0)))
-        d('brake_time', 2.0, ParameterDescriptor(
-            description='On a fault: sim seconds at most to brake to rest', read_only=True,
-            floating_point_range=_float_range(0.0, 60.0)))
-        d('diagnostics_period', 1.0, ParameterDescriptor(
-            description='Publish /diagnostics this often, s (wall)', read_only=True,
-            floating_point_range=_float_range(0.01, 3600.0)))
-        d('seed', 0, ParameterDescriptor(
-            description='Seed of every random draw of the plant', read_only=True,
-            integer_range=_int_range(0, 2 ** 31 - 1)))
-        d('mass_scale', 1.0, ParameterDescriptor(
-            description='Plant / nominal masses and inertias (mismatch)', read_only=True,
-            floating_point_range=_float_range(0.1, 10.0)))
-        d('mismatch_std', 0.0, ParameterDescriptor(
-            description='Random (seeded) relative spread of mass and friction', read_only=True,
-            floating_point_range=_float_range(0.0, 0.49)))
-        d('command_latency', 0, ParameterDescriptor(             # fidelity, P18
-            description='Control periods between a command and the drives applying it '
-                        '(fieldbus and drive cycle; lock-step too)', read_only=True,
-            integer_range=_int_range(0, 1000)))
-        for name, (default, text) in _ARRAY_OPTIONS.items():
-            d(name, [float(default)] * len(AXIS_NAMES), ParameterDescriptor(
-                description=text + ' (5 values, %s)' % ', '.join(AXIS_NAMES),
-                type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
 
     # ---------------------------------------------------------------------- reference
     def on_reference(self, msg):
@@ -291,9 +275,10 @@ class ServoPlantNode(Node):
                 self.fail('startup_timeout', '%s within startup_timeout = %g s'
                           % (what, self.startup_timeout), brake=False)
             return
-        if self.phase == _RUNNING and self.mode == 'lockstep':
+        if self.phase == _RUNNING and (self.lockstep or self.clock_started is None):
             # The first command may take the controller's start-up (its own reference,
-            # compiled kernels, discovery of the recorder): startup_timeout covers it.
+            # compiled kernels, discovery of the recorder): startup_timeout covers it. In
+            # real time this is the readiness handshake: state 0 until it is answered.
             limit, name = (self.startup_timeout, 'startup_timeout') if self.k == 0 and \
                 self.startup_timeout > 0 else (self.command_timeout, 'command_timeout')
             if now - self.state_time > limit:
@@ -310,13 +295,26 @@ class ServoPlantNode(Node):
         self.k = 0
         self.phase = _RUNNING
         self.started = now
+        self.allowed_misses = int(math.floor(self.deadline_miss_limit * self.final_step
+                                             + 1e-9))
         self.publish_state()
         self.get_logger().info('started at rest at the first reference pose: state 0 '
-                               'published')
+                               'published%s' % ('' if self.lockstep else
+                                                '; the wall clock starts when it is answered'))
         if self.final_step == 0:
             self.finish()
-        elif self.step_timer is not None:
-            self.step_timer.reset()
+
+    def start_clock(self):
+        """Real time: the controller answered state 0 (it holds the joint reference, and
+        with wait_for_recorder the recorder records): start the wall-clock periods."""
+        now = time.monotonic()
+        self.clock_started = now
+        self.step_timer.reset()
+        self.get_logger().info(
+            'real time started: state 0 answered %.3f s after it was first published; '
+            'deadline misses allowed: %d of %d periods (deadline_miss_limit %g)'
+            % (now - self.started, self.allowed_misses, self.final_step,
+               self.deadline_miss_limit))
 
     # ---------------------------------------------------------------------- commands
     def _reject(self, code, text, k):
@@ -380,12 +378,14 @@ class ServoPlantNode(Node):
             return
         self.command_reader.keep()
         sent = self.publish_times.get(idx)
-        if sent is not None:
+        if sent is not None and self.clock_started is not None:   # not the handshake's
             self.latencies.append(time.monotonic() - sent)
             if len(self.latencies) > 100000:
                 del self.latencies[:50000]
         self.latest = command
         self.latest_time = time.monotonic()
+        if self.clock_started is None and idx == 0:
+            self.start_clock()
 
     def advance(self, command):
         """Apply `command` (or hold with None) for step k and publish state k + 1; a bad
@@ -402,38 +402,49 @@ class ServoPlantNode(Node):
             self.finish()
 
     def on_realtime_step(self):
+        """One wall-clock period: apply the latest valid command to step k. A command older
+        than the step is late and an absent one missing (deadline misses); one older than
+        stale_command_limit makes the plant hold, which stops the run (a real drive would
+        have braked: the figures of such a run are not the controller's)."""
         if self.phase != _RUNNING:
             return
         k = self.k
         command = self.latest
-        if command is None:
-            self.stats['missing'] += 1
-        elif command.step_index < k:
-            self.stats['late'] += 1
-        if command is not None and (k - command.step_index) * self.T > \
-                self.stale_command_limit:
-            self.stats['stale'] += 1
-            if not self.holding:
-                self.raise_fault('stale_command', 'the latest command (step %d) is %d steps '
-                                 'old at step %d (limit %g s): holding'
-                                 % (command.step_index, k - command.step_index, k,
-                                    self.stale_command_limit), Fault.SEVERITY_HOLD, k)
-            self.holding = True
-            command = None
-        elif command is None:
-            if not self.holding and k > 0:
-                self.raise_fault('missing_command', 'no command at step %d: holding' % k,
-                                 Fault.SEVERITY_HOLD, k)
-            self.holding = True
-        elif self.holding:
-            self.holding = False
-            self.get_logger().info('fresh commands again at step %d: running' % k)
-        if command is None:
-            self.stats['held'] += 1
+        stats = self.stats
+        lag = time.monotonic() - (self.clock_started + (k + 1) * self.T)
+        if lag > self.worst_lag:
+            self.worst_lag = lag
+        if command is None or command.step_index < k:
+            if command is None:
+                stats['missing'] += 1
+            else:
+                stats['late'] += 1
+                stats['worst_late_steps'] = max(stats['worst_late_steps'],
+                                                k - command.step_index)
+            if command is None or (k - command.step_index) * self.T > \
+                    self.stale_command_limit:
+                if command is not None:
+                    stats['stale'] += 1
+                stats['held'] += 1
+                self.fail('realtime_hold', 'the plant had to hold at step %d: %s (real '
+                          'time needs a command every %g s; stale_command_limit %g s)' % (
+                              k, 'no command yet' if command is None else
+                              'the latest command is that of step %d, %d steps old' % (
+                                  command.step_index, k - command.step_index),
+                              self.T, self.stale_command_limit))
+                return
+            misses = stats['late'] + stats['missing']
+            if misses > self.allowed_misses:
+                self.fail('deadline_misses', '%d control periods missed their deadline by '
+                          'step %d (late or missing commands), more than deadline_miss_limit '
+                          '%g of the run\'s %d periods allows (%d); worst lateness %d steps'
+                          % (misses, k, self.deadline_miss_limit, self.final_step,
+                             self.allowed_misses, stats['worst_late_steps']))
+                return
         start = time.monotonic()
         self.advance(command)
         if time.monotonic() - start > self.T:
-            self.stats['overruns'] += 1
+            stats['overruns'] += 1
 
     # ---------------------------------------------------------------------- outputs
     def publish_state(self, republish=False):
@@ -460,7 +471,7 @@ class ServoPlantNode(Node):
         if self.final_step and self.k * 10 >= self.next_progress * self.final_step:
             while self.k * 10 >= self.next_progress * self.final_step:
                 self.next_progress += 1
-            wall = time.monotonic() - self.started
+            wall = time.monotonic() - (self.clock_started or self.started)
             self.get_logger().info('step %d/%d (%d %%), sim %.3f s, wall %.2f s (%.2f sim s '
                                    'per wall s)' % (self.k, self.final_step,
                                                     100 * self.k // self.final_step,
@@ -472,6 +483,12 @@ class ServoPlantNode(Node):
         values = [('mode', self.mode), ('phase', self.phase), ('step', self.k),
                   ('final_step', self.final_step), ('sim_time', '%.6f' % (self.k * self.T))]
         values += [(name, st[name]) for name in sorted(st)]
+        if not self.lockstep:
+            values += [('deadline_misses', st['late'] + st['missing']),
+                       ('deadline_miss_limit', '%g' % self.deadline_miss_limit),
+                       ('deadline_misses_allowed', self.allowed_misses
+                        if self.allowed_misses is not None else ''),
+                       ('worst_lag_ms', '%.3f' % (self.worst_lag * 1e3))]
         values += [('rejected.' + code, n) for code, n in sorted(self.reject_codes.items())]
         if self.latencies:
             lat = np.array(self.latencies[-10000:]) * 1e3
@@ -488,13 +505,13 @@ class ServoPlantNode(Node):
         status = DiagnosticStatus()
         status.name = '%s: plant' % self.get_name()
         status.hardware_id = 'ompr_sim_plant'
-        problems = self.stats['rejected'] + self.stats['stale'] + self.stats['missing']
+        problems = self.stats['rejected'] + self.stats['late'] + self.stats['missing']
         if self.exit_code not in (None, 0):
             status.level = DiagnosticStatus.ERROR
             status.message = 'stopped on a fault'
-        elif problems or self.holding:
+        elif problems:
             status.level = DiagnosticStatus.WARN
-            status.message = 'holding' if self.holding else '%d command problem(s)' % problems
+            status.message = '%d command problem(s)' % problems
         else:
             status.level = DiagnosticStatus.OK
             status.message = self.phase
@@ -515,7 +532,7 @@ class ServoPlantNode(Node):
 
     # ---------------------------------------------------------------------- the end
     def _summary(self):
-        wall = time.monotonic() - (self.started or self.created)
+        wall = time.monotonic() - (self.clock_started or self.started or self.created)
         st = self.stats
         text = ('%d steps (%.3f s sim) in %.2f s wall (%.2f sim s per wall s); commands %d, '
                 'applied %d, rejected %d, ignored (older) %d, republished states %d'
@@ -530,6 +547,8 @@ class ServoPlantNode(Node):
                 text += ('; command latency mean %.3f ms, p50 %.3f ms, p99 %.3f ms, max %.3f '
                          'ms' % (lat.mean(), np.percentile(lat, 50), np.percentile(lat, 99),
                                  lat.max()))
+            text += '; worst lateness %d steps, worst lag behind the wall clock %.3f ms' % (
+                st['worst_late_steps'], self.worst_lag * 1e3)
         text += '; max |effort| %s' % np.array2string(self.max_effort, precision=1)
         return text
 
@@ -569,7 +588,7 @@ class ServoPlantNode(Node):
         self.get_logger().error('%s: %s' % (code, text))
         self.raise_fault(code, text, Fault.SEVERITY_STOP)
         self.publish_diagnostics()
-        self.get_logger().error('run stopped: %s' % self._summary())
+        self.get_logger().error('run stopped (%s): %s' % (code, self._summary()))
         self.done = True
 
 
