@@ -46,12 +46,6 @@ def test_interval_definitions_against_the_task_samples(run):
     v = (run.tool_position[b] - run.tool_position[a]) / interval
     v_ref = np.diff(task.position, axis=0) / interval
     error = np.abs(v - v_ref).max(axis=0) * 1e3
-    after = [i for i in range(task.sample_count, steps[-1] // 20 + 1)]   # the settle
-    if after:
-        pa = [index[20 * (i - 1)] for i in after]
-        pb = [index[20 * i] for i in after]
-        tail = (run.tool_position[pb] - run.tool_position[pa]) / interval
-        error = np.maximum(error, np.abs(tail).max(axis=0) * 1e3)
     assert defs['true_interval'][0] == pytest.approx(error[0], rel=1e-6)
     assert defs['true_interval'][1] == pytest.approx(error[1], rel=1e-6)
     # a rigid plant with exact encoders: the paper's method sees the true tool
@@ -65,5 +59,24 @@ def test_interval_definitions_against_the_task_samples(run):
         np.abs(v - v_ref)[steady, 0].max() * 1e3, rel=1e-6)
     assert defs['encoder_interval_speed_steady'][0] == pytest.approx(
         speed[steady].max() * 1e3, rel=1e-6)
-    # sampling at 20 ms keeps a subset of the 1 ms samples
+    # sampling at 20 ms keeps a subset of the 1 ms samples; the figures cover the motion
     assert defs['encoder_sampled'][0] <= defs['true_period'][0] * (1 + 1e-6) + 1e-9
+    from ompr_experiments.core.metrics import run_metrics
+    assert defs['true_period'][0] == pytest.approx(run_metrics(run)['max_velocity_error_x_mm_s'],
+                                                   rel=1e-12)
+
+
+def test_the_papers_view_follows_the_joint_states_when_tool_samples_are_missing(run):
+    """A graph bag may miss a few tool poses (the recorder is off the critical path):
+    the encoder view is on the joint states' own stamps."""
+    import dataclasses
+    keep = np.ones(run.tool_time.size, dtype=bool)
+    keep[[100, 500, 900]] = False
+    holed = dataclasses.replace(run, tool_time=run.tool_time[keep],
+                                tool_position=run.tool_position[keep],
+                                tool_velocity=run.tool_velocity[keep])
+    view = vm.encoder_view(holed)
+    assert view.tool_time.size == run.time.size
+    assert np.abs(view.tool_position - run.tool_position).max() < 1e-11   # rounding of FK
+    defs = vm.velocity_error_definitions(holed, view=view)
+    assert all(np.isfinite(v).all() for v in defs.values())

@@ -3,7 +3,7 @@
 For each run (RunData, from a bag or the batch mode): the maximum in-plane contour error
 of the true tool (the project's figure, metrics.run_metrics), the contour error the
 paper's own method gives (the measured joints through the forward kinematics,
-velocity_metrics.encoder_contour_errors) and the maximum X / Y velocity errors under every
+run_metrics of velocity_metrics.encoder_view) and the maximum X / Y velocity errors under every
 definition of velocity_metrics.DEFINITIONS. `markdown` sets a profile beside the ideal
 profile and the paper, and names the velocity definition that fits the paper best (the
 smallest mean |log(ours / paper)| over the nine runs and both axes: a fit, not a proof).
@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from . import velocity_metrics as vm
-from .metrics import contact_mask, run_metrics
+from .metrics import run_metrics
 from .paper_results import PATH_ORDER, STRATEGY_ORDER
 
 __all__ = ['run_figures', 'best_velocity_definition', 'markdown']
@@ -22,17 +22,16 @@ __all__ = ['run_figures', 'best_velocity_definition', 'markdown']
 
 def run_figures(data, robot=None):
     """{'path', 'strategy', 'max_contour_error_mm', 'encoder_max_contour_error_mm',
-    'velocity_errors_mm_s': {definition: [X, Y]}} of one run (mm, mm/s)."""
-    metrics = run_metrics(data)
-    encoder = vm.encoder_tool_motion(data, robot)
-    seen = vm.encoder_contour_errors(data, robot, encoder)
-    mask = contact_mask(data)
+    'velocity_errors_mm_s': {definition: [X, Y]}} of one run (mm, mm/s): the true tool's
+    figures, and the contour error of the paper's method (run_metrics of the run's
+    velocity_metrics.encoder_view)."""
+    view = vm.encoder_view(data, robot)
     return {'path': data.path, 'strategy': data.strategy,
-            'max_contour_error_mm': metrics['max_contour_error_mm'],
-            'encoder_max_contour_error_mm': float(np.nanmax(seen[mask]) * 1e3),
+            'max_contour_error_mm': run_metrics(data)['max_contour_error_mm'],
+            'encoder_max_contour_error_mm': run_metrics(view)['max_contour_error_mm'],
             'velocity_errors_mm_s': {name: list(value) for name, value in
                                      vm.velocity_error_definitions(data, robot=robot,
-                                                                   encoder=encoder).items()}}
+                                                                   view=view).items()}}
 
 
 def _key(entry):

@@ -13,6 +13,8 @@ through the forward kinematics model", with a sampling period of 20 ms (line, ar
 40 ms (spiral), and reports the maximum velocity error in X and in Y. That leaves the
 definition open; `velocity_error_definitions` computes the candidates (DEFINITIONS, each
 with its reason) so that they can be set beside the paper's figures (docs/results.md).
+`encoder_view` is the run seen the paper's way (its contour error too: the run_metrics
+of that view).
 """
 
 import numpy as np
@@ -20,11 +22,10 @@ import numpy as np
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
 
-from .metrics import contour_errors, reference_at
+from .metrics import reference_at
 
 __all__ = ['DEFINITIONS', 'period_of', 'reference_mean_velocity', 'tool_velocity_errors',
-           'encoder_tool_motion', 'velocity_error_definitions', 'encoder_contour_errors',
-           'data_interval']
+           'encoder_view', 'velocity_error_definitions', 'data_interval']
 
 # name -> what it measures. The paper computes the tool's position and velocity from the
 # axes' measured data through the forward kinematics ("encoder"); the project's own figure
@@ -100,16 +101,18 @@ def _robot(data, robot):
     return OmprRobot(load_robot(data.run.get('robot_file') or None))
 
 
-def encoder_tool_motion(data, robot=None):
-    """Tool position and velocity (K, 3), world, from the measured joint positions and
-    velocities of /joint_states through the forward kinematics (what the paper computes
-    from its collected axis data, section 5)."""
+def encoder_view(data, robot=None):
+    """The run as the paper computes it (section 5: "the position and velocity of the end
+    execution point are calculated through the forward kinematics model" from the axes'
+    collected displacement and velocity): a RunData whose tool position and velocity
+    (world) are the forward kinematics of the measured /joint_states, at their stamps."""
+    import dataclasses
     machine = _robot(data, robot)
     q = np.asarray(data.position, dtype=float)
-    qdot = np.asarray(data.velocity, dtype=float)
     pose = machine.forward(q)
-    twist = machine.tool_velocity(q, qdot)
-    return pose.position, twist.velocity
+    twist = machine.tool_velocity(q, np.asarray(data.velocity, dtype=float))
+    return dataclasses.replace(data, tool_time=np.asarray(data.time, dtype=float).copy(),
+                               tool_position=pose.position, tool_velocity=twist.velocity)
 
 
 def _interval_samples(data, interval):
@@ -121,6 +124,11 @@ def _interval_samples(data, interval):
     return np.flatnonzero(k % step == 0), step
 
 
+def _in_motion(data, t):
+    """Samples up to the last reference sample (the figures' rule, metrics M11)."""
+    return t <= float(data.task.time[-1]) + 1e-9
+
+
 def _steady(data, t):
     p = data.task.path_parameters or {}
     ramp = float(p.get('ramp_time', 0.0)) if p.get('time_scaling') == 'smooth' else 0.0
@@ -128,14 +136,17 @@ def _steady(data, t):
     return (t >= t0 + ramp - 1e-9) & (t <= t1 - ramp + 1e-9)
 
 
-def _interval_velocity(data, position, step):
-    """(stamps (M,), velocity (M, 3), reference velocity (M, 3)) of positions differenced
-    over `step` periods, at the data-interval samples that have one `step` before."""
+def _interval_velocity(data, step):
+    """(stamps (M,), velocity (M, 3), reference velocity (M, 3)) of the tool positions
+    differenced over `step` periods, at the data-interval samples of the motion that have
+    a sample `step` periods before."""
     t = np.asarray(data.tool_time, dtype=float)
+    position = np.asarray(data.tool_position, dtype=float)
     period = period_of(data)
     k = np.round((t - t[0]) / period).astype(np.int64)
     at = {int(kk): i for i, kk in enumerate(k)}
-    ends = [i for i in np.flatnonzero(k % step == 0) if int(k[i]) - step in at]
+    ends = [i for i in np.flatnonzero((k % step == 0) & _in_motion(data, t))
+            if int(k[i]) - step in at]
     b = np.array(ends, dtype=np.int64)
     a = np.array([at[int(k[i]) - step] for i in ends], dtype=np.int64)
     span = (t[b] - t[a])[:, None]
@@ -149,8 +160,9 @@ def _speed(v, v_ref):
     return np.column_stack([e, e])
 
 
-def velocity_error_definitions(data, interval=None, robot=None, encoder=None):
-    """{definition: (max |error X|, max |error Y|) in mm/s} for the DEFINITIONS.
+def velocity_error_definitions(data, interval=None, robot=None, view=None):
+    """{definition: (max |error X|, max |error Y|) in mm/s} for the DEFINITIONS, over the
+    motion (up to the last reference sample, as the project's figures, metrics M11).
 
     Parameters
     ----------
@@ -159,23 +171,23 @@ def velocity_error_definitions(data, interval=None, robot=None, encoder=None):
         The data interval, s (default: data_interval(data)).
     robot : OmprRobot, optional
         For the forward kinematics of the measured joints (default: the run's robot file).
-    encoder : tuple, optional
-        encoder_tool_motion(data) if already computed.
+    view : RunData, optional
+        encoder_view(data) if already computed.
     """
     interval = data_interval(data) if interval is None else float(interval)
-    t = np.asarray(data.tool_time, dtype=float)
     step = max(1, int(round(interval / period_of(data))))
-    if encoder is None:
-        encoder = encoder_tool_motion(data, robot)
-    out = {'true_period': tool_velocity_errors(data)}
-    idx, _ = _interval_samples(data, interval)
-    reference = reference_mean_velocity(data.task, t[idx], period_of(data))
-    out['encoder_sampled'] = encoder[1][idx] - reference
-    stamps, v, v_ref = _interval_velocity(data, encoder[0], step)
-    steady = _steady(data, stamps)
+    view = encoder_view(data, robot) if view is None else view
+    t = np.asarray(data.tool_time, dtype=float)
+    out = {'true_period': tool_velocity_errors(data)[_in_motion(data, t)]}
+    tv = np.asarray(view.tool_time, dtype=float)
+    idx, _ = _interval_samples(view, interval)
+    idx = idx[_in_motion(view, tv[idx])]
+    reference = reference_mean_velocity(view.task, tv[idx], period_of(view))
+    out['encoder_sampled'] = np.asarray(view.tool_velocity)[idx] - reference
+    stamps, v, v_ref = _interval_velocity(view, step)
+    steady = _steady(view, stamps)
     out['encoder_interval'] = v - v_ref
-    _, v_true, v_true_ref = _interval_velocity(
-        data, np.asarray(data.tool_position, dtype=float), step)
+    _, v_true, v_true_ref = _interval_velocity(data, step)
     out['true_interval'] = v_true - v_true_ref
     out['encoder_interval_steady'] = out['encoder_interval'][steady]
     out['encoder_interval_speed'] = _speed(v, v_ref)
@@ -183,16 +195,3 @@ def velocity_error_definitions(data, interval=None, robot=None, encoder=None):
     return {name: (float(np.abs(e[:, 0]).max() * 1e3) if e.size else float('nan'),
                    float(np.abs(e[:, 1]).max() * 1e3) if e.size else float('nan'))
             for name, e in out.items()}
-
-
-def encoder_contour_errors(data, robot=None, encoder=None):
-    """(in-plane contour error (K,), m) of the tool position computed from the measured
-    joints through the forward kinematics (the paper's: "the contour error ... obtained by
-    mapping the tracking error of each joint ... to the workspace", section 5.1), against
-    the exact path as metrics.contour_errors."""
-    import dataclasses
-    if encoder is None:
-        encoder = encoder_tool_motion(data, robot)
-    seen = dataclasses.replace(data, tool_position=encoder[0])
-    in_plane, _, _ = contour_errors(seen)
-    return in_plane
