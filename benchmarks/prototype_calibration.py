@@ -27,7 +27,6 @@ import sys
 import time
 
 import numpy as np
-import yaml
 
 # physical ranges of the two free numbers (docs/assumptions.md P20)
 LEG_STIFFNESS = np.array([20e6, 30e6, 35e6, 37.5e6, 40e6, 45e6, 60e6])
