@@ -28,6 +28,9 @@
 #   --robot FILE       robot description YAML for every node (their robot_file)
 #   --params FILE      ROS 2 parameter file, a section per node (trajectory_planner,
 #                      serial_inverse_solver, servo_plant, contour_controller, recorder)
+#   --profile NAME     plant profile under --params: ideal (default: the controller's own
+#                      model), prototype (the imperfections of a real OMPR,
+#                      docs/assumptions.md P20) or a parameter file
 #   --force            reuse DIR when it holds a previous run's output: its bag
 #                      (metadata.yaml, *.mcap, *.orig), logs/ and results.json are removed
 #                      first; a DIR with anything else is refused
@@ -68,7 +71,7 @@ usage_error() {
 }
 
 PATH_NAME="" STRATEGY="" OUT="" DURATION="" PASSES="" RATE=1000 MODE=lockstep SEED=0
-PARAMS="" ROBOT="" TIME_SCALING="" QUIET=0 COMPOSE=0 FORCE=0 LIST=0
+PARAMS="" ROBOT="" TIME_SCALING="" QUIET=0 COMPOSE=0 FORCE=0 LIST=0 PROFILE=
 need_value() {  # need_value <option> <remaining argument count> [<value>]
   [[ $2 -ge 2 && -n "${3:-}" && "${3:-}" != --* ]] || usage_error "$1 needs a value"
 }
@@ -77,7 +80,7 @@ is_integer() { [[ $1 =~ ^[0-9]+$ ]]; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --path|--strategy|--out|--duration|--passes|--rate|--mode|--seed|--params|--robot|\
-    --time-scaling)
+    --time-scaling|--profile)
       need_value "$1" $# "${2:-}"
       case "$1" in
         --path) PATH_NAME="$2" ;;
@@ -94,6 +97,7 @@ while [[ $# -gt 0 ]]; do
                 SEED="$2" ;;
         --params) PARAMS="$2" ;;
         --robot) ROBOT="$2" ;;
+        --profile) PROFILE="$2" ;;
         --time-scaling) [[ $2 == smooth || $2 == constant ]] ||
                           usage_error "--time-scaling: must be smooth or constant, got '$2'"
                         TIME_SCALING="$2" ;;
@@ -136,6 +140,7 @@ PREPARE=(python -m ompr_experiments.cli.prepare_run --path "$PATH_NAME" --strate
 [[ -n "$PARAMS" ]] && PREPARE+=(--params "$PARAMS")
 [[ -n "$ROBOT" ]] && PREPARE+=(--robot "$ROBOT")
 [[ -n "$TIME_SCALING" ]] && PREPARE+=(--time-scaling "$TIME_SCALING")
+[[ -n "$PROFILE" ]] && PREPARE+=(--profile "$PROFILE")
 [[ $FORCE == 1 ]] && PREPARE+=(--force)
 prepare_rc=0
 ASSIGNMENTS="$("${PREPARE[@]}")" || prepare_rc=$?

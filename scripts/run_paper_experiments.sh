@@ -4,6 +4,7 @@
 #
 #   scripts/run_paper_experiments.sh [--out DIR] [--quick] [--rate HZ] [--seed N] [--domain ID]
 #                                    [--compose] [--strategies all|NAME,NAME...]
+#                                    [--profile ideal|prototype|FILE]
 #
 # Writes DIR/bags/<path>_<strategy>/ (one bag per run), DIR/results.json,
 # DIR/results.md (our figures beside the paper's), DIR/report.html (the same, interactive
@@ -24,10 +25,14 @@
 # --strategies: the strategies of the matrix (default: the paper's three, as in
 # paper_experiments.yaml); `all` is every registered strategy (docs/strategies.md) but the
 # learning one, which needs more than one pass.
+# --profile NAME: every run with that plant profile (run_experiment.sh --profile); for a
+# profile other than ideal the table is then printed beside the ideal profile's (batch
+# mode: the same trajectories as the graph) and the paper's, with the velocity errors under
+# each definition (DIR/profile_results.md, .json; python -m ompr_experiments.profile_report).
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN= COMPOSE=() STRATEGIES=()
+OUT=out QUICK=0 RATE=1000 SEED=0 DOMAIN= COMPOSE=() STRATEGIES=() PROFILE=
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --out) OUT="${2:?}"; shift 2 ;;
@@ -37,6 +42,7 @@ while [[ $# -gt 0 ]]; do
     --domain) DOMAIN="${2:?}"; shift 2 ;;
     --compose) COMPOSE=(--compose); shift ;;
     --strategies) STRATEGIES=(--strategies "${2:?}"); shift 2 ;;
+    --profile) PROFILE="${2:?}"; shift 2 ;;
     -h|--help) sed -n '2,27p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_paper_experiments: error: unknown option $1" >&2; exit 2 ;;
   esac
@@ -71,6 +77,7 @@ if compgen -G "$OUT/bags/*" >/dev/null; then
 fi
 CONFIG="$(python -c 'from ompr_experiments.paper import default_config_file as f; print(f())')"
 QUICK_FLAG=(); [[ $QUICK == 1 ]] && QUICK_FLAG=(--quick)
+PROFILE_FLAG=(); [[ -n $PROFILE ]] && PROFILE_FLAG=(--profile "$PROFILE")
 # One parameter file per path (the planner's overrides of the matrix), and the run list.
 PLAN="$(python -m ompr_experiments.paper plan --config "$CONFIG" \
          --params-dir "$OUT/params" "${QUICK_FLAG[@]}" "${STRATEGIES[@]}")" || exit 2
@@ -91,7 +98,7 @@ for run in "${RUNS[@]}"; do
   log="$OUT/bags/${path}_${strategy}.log"
   "$REPO/scripts/run_experiment.sh" --path "$path" --strategy "$strategy" \
     --out "$OUT/bags/${path}_${strategy}" --rate "$RATE" --seed "$SEED" \
-    --params "$params" --quiet "${COMPOSE[@]}" >"$log" 2>&1 &
+    --params "$params" --quiet "${COMPOSE[@]}" "${PROFILE_FLAG[@]}" >"$log" 2>&1 &
   CHILD=$!
   rc=0
   while :; do                           # (a trapped signal interrupts wait: wait again)
@@ -121,5 +128,12 @@ ros2 run ompr_experiments bag_tool html "$OUT"/bags/*_*/ --config "$CONFIG" \
 echo
 cat "$OUT/results.md"
 echo
+if [[ -n $PROFILE && $PROFILE != ideal ]]; then
+  echo "run_paper_experiments: profile $PROFILE beside the ideal profile (batch) and the paper"
+  python -m ompr_experiments.profile_report --profile "$PROFILE" --bags "$OUT/bags" \
+    --config "$CONFIG" --rate "$RATE" --seed "$SEED" "${QUICK_FLAG[@]}" \
+    --json "$OUT/profile_results.json" --markdown "$OUT/profile_results.md"
+  echo
+fi
 echo "run_paper_experiments: ${#RUNS[@]} runs in $((SECONDS - started)) s wall;" \
      "bags in $OUT/bags, figures in $OUT/figures, report $OUT/report.html"

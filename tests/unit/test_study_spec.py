@@ -162,3 +162,16 @@ def test_shipped_specs_load_and_their_cells_pass_the_checks():
             check_cells(spec, cells)
         assert all(math.isfinite(v) for c in cells for v in c.parameters.values()
                    if isinstance(v, float))
+
+
+def test_a_profile_is_a_layer_under_the_base_file(tmp_path):
+    """`profile:` (a plant profile, as run_experiment.sh --profile): its node sections
+    under the base file's values; an unknown one is refused naming the key."""
+    base = tmp_path / 'base.yaml'
+    base.write_text(yaml.safe_dump({'servo_plant': {'ros__parameters': {'mass_scale': 1.3}}}))
+    spec = load_spec(write(tmp_path, spec_with(profile='prototype', base='base.yaml')))
+    assert spec.base['servo_plant']['mass_scale'] == 1.3                  # the base wins
+    assert spec.base['servo_plant']['command_latency'] == 1               # the profile's
+    assert load_spec(write(tmp_path, spec_with(profile='ideal'))).base == {'servo_plant': {}}
+    with pytest.raises(SpecError, match="profile: --profile: unknown profile 'nope'"):
+        load_spec(write(tmp_path, spec_with(profile='nope')))

@@ -2,7 +2,7 @@
 
     ros2 run ompr_experiments batch --path arc --strategy ff_ccc --out DIR
         [--duration S] [--passes N] [--time-scaling smooth|constant] [--rate HZ] [--seed N]
-        [--robot FILE] [--params FILE] [--force] [--no-bag] [--quiet]
+        [--robot FILE] [--params FILE] [--profile NAME] [--force] [--no-bag] [--quiet]
 
 The options and parameter files are those of scripts/run_experiment.sh and are checked by
 the same code (ompr_experiments.cli.prepare_run.prepare): a problem (an option, a
@@ -52,12 +52,12 @@ def prepare_batch(path, strategy, out, **options):
 
 
 def batch_parameters(path, strategy, out, *, duration=None, passes=None, rate=1000.0,
-                     seed=0, params=None, robot=None, time_scaling=None):
+                     seed=0, params=None, robot=None, time_scaling=None, profile=None):
     """The per-node parameters of a batch run given run_experiment.sh's options, checked
     by prepare_run exactly as for the graph (RunConfigError naming the problem)."""
     parameters, _ = prepare_batch(path, strategy, out, duration=duration, passes=passes,
                                   rate=rate, seed=seed, params=params, robot=robot,
-                                  time_scaling=time_scaling)
+                                  time_scaling=time_scaling, profile=profile)
     return parameters
 
 
@@ -89,6 +89,8 @@ def build_parser():
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--robot', help='robot description YAML for every node')
     parser.add_argument('--params', help='ROS 2 parameter file, as for run_experiment.sh')
+    parser.add_argument('--profile', help='plant profile: ideal (default), prototype or a '
+                                          '.yaml file, as for run_experiment.sh')
     parser.add_argument('--force', action='store_true',
                         help="reuse --out when it holds a previous run's output (its bag, "
                              'logs/ and results.json are removed first)')
@@ -195,7 +197,7 @@ def main(argv=None):
         parameters, prepared = prepare_batch(
             args.path, args.strategy, args.out, duration=args.duration, passes=args.passes,
             rate=args.rate, seed=args.seed, params=args.params, robot=args.robot,
-            time_scaling=args.time_scaling, force=args.force)
+            time_scaling=args.time_scaling, force=args.force, profile=args.profile)
         steps = _steps(prepared, parameters, args.rate)
         _check_memory(steps, args)
         if prepared['removals'] and not args.quiet:

@@ -54,7 +54,7 @@ MODES = ('lockstep', 'realtime')
 PARAMETERS_FILE = 'parameters.yaml'     # in DIR/logs: every node's merged parameters (bag)
 MAX_SEED = 2 ** 32 - 1                  # the nodes' seed range
 OPTION_DEFAULTS = dict(duration=None, passes=None, rate=1000.0, mode='lockstep', seed=0,
-                       params=None, robot=None, time_scaling=None, force=False)
+                       params=None, robot=None, time_scaling=None, force=False, profile=None)
 # The node parameters the run sets from an option (a user file may repeat them only with
 # the same value: the nodes and the bag's run description must agree).
 _OPTION_OF = {'path': '--path', 'duration': '--duration', 'passes': '--passes',
@@ -103,6 +103,25 @@ def _node_parameters(data, source):
                                      % (source, node, key, value))
         out.setdefault(name, {}).update(section['ros__parameters'])
     return out
+
+
+def load_profile(name, path_type=None):
+    """({node: {name: value}}, file) of a plant profile (ompr_sim_plant.core.profiles: a
+    shipped name such as 'prototype', or a .yaml file), checked like a --params file (keys,
+    types and ranges of the node tables); a profile may not use a /** section."""
+    from ompr_sim_plant.core.profiles import ProfileError, profile_file
+    try:
+        path = str(profile_file(name))
+    except ProfileError as error:
+        raise RunConfigError(str(error)) from None
+    values = load_parameter_file(path)
+    if '**' in values:
+        raise RunConfigError('%s: /**: a profile sets node sections only' % path)
+    try:
+        check_parameter_file(values, path, path_type)
+    except ParameterValueError as error:
+        raise RunConfigError(str(error)) from None
+    return values, path
 
 
 def load_parameter_file(path):
@@ -393,6 +412,11 @@ def prepare(options):
                          control_rate=float(options.rate), gains_file=gains_file,
                          parameters_file=os.path.join(out, LOGS_DIR, PARAMETERS_FILE)),
     }
+    # fidelity: the plant profile is a layer under the run's values (and the user's file)
+    if options.profile:
+        profile, _ = load_profile(options.profile, path_type)
+        for node, values in profile.items():
+            run[node] = dict(values, **run.get(node, {}))
     _check_option_conflicts(run, user, options.params)
     return {'run': run, 'robot_file': robot_file, 'gains_file': gains_file, 'out': out,
             'removals': removals, 'timing': timing, 'plan': reference, 'user': user}
@@ -413,6 +437,8 @@ def build_parser():
     parser.add_argument('--time-scaling', dest='time_scaling', choices=TIME_SCALINGS)
     parser.add_argument('--force', action='store_true',
                         help="remove a previous run's output from --out first")
+    parser.add_argument('--profile', help='plant profile: ideal (default), prototype or a '
+                                          '.yaml file (ompr_sim_plant config/profiles)')
     parser.add_argument('--write', help='the run parameter file to write (default: '
                         'OUT/logs/run.yaml)')
     return parser

@@ -15,11 +15,11 @@ import shutil
 import tempfile
 
 LOGS_DIR = 'logs'
-# What a run leaves in its --out: the bag (metadata.yaml, <name>_0.mcap), the node logs,
-# the batch mode's results.json, and what `bag_tool repair` adds (*.orig backups, its
-# temporary folder).
-RUN_OUTPUT_PATTERNS = ('metadata.yaml', 'metadata.yaml.orig*', '*.mcap', '*.mcap.orig*',
-                       LOGS_DIR, 'results.json', '.repair-*')
+# What a run leaves in its --out: the bag (metadata.yaml, <name>_0.mcap; a killed
+# recording's snapshot metadata.yaml.partial), the node logs, the batch mode's
+# results.json, and what `bag_tool repair` adds (*.orig backups, its temporary folder).
+RUN_OUTPUT_PATTERNS = ('metadata.yaml', 'metadata.yaml.orig*', 'metadata.yaml.partial*',
+                       '*.mcap', '*.mcap.orig*', LOGS_DIR, 'results.json', '.repair-*')
 _RUN_MARKERS = ('metadata.yaml', '*.mcap', LOGS_DIR)
 
 

@@ -28,7 +28,7 @@ import yaml
 from ompr_kinematics.core.package_files import package_config_file
 
 SPEC_KEYS = ('study', 'description', 'mode', 'base', 'fixed', 'axes', 'metrics', 'per_pass',
-             'analysis', 'keep_bags', 'graph', 'tune')
+             'analysis', 'keep_bags', 'graph', 'tune', 'profile')
 MODES = ('batch', 'graph')
 # run option -> its type (the options of run_experiment.sh, plus the batch-only latency)
 RUN_OPTIONS = {'path': str, 'strategy': str, 'duration': float, 'passes': int, 'rate': float,
@@ -170,6 +170,7 @@ def load_spec(name) -> StudySpec:
     if spec.mode not in MODES:
         raise SpecError(source, 'mode', 'must be batch or graph, got %r' % (spec.mode,))
     spec.base_file, spec.base = _base(data.get('base'), source)
+    spec.base = _with_profile(data.get('profile'), spec.base, source)
     spec.fixed = _fixed(data.get('fixed'), source, spec.mode)
     spec.axes = [_axis(item, 'axes[%d]' % i, source, spec.mode)
                  for i, item in enumerate(_list(data.get('axes', []), source, 'axes'))]
@@ -206,6 +207,27 @@ def _base(value, source):
         return os.path.abspath(path), load_parameter_file(path)
     except RunConfigError as error:
         raise SpecError(source, 'base', str(error))
+
+
+def _with_profile(value, base, source):
+    """The base parameters over a plant profile (`profile:` ideal, prototype or a .yaml
+    file: ompr_sim_plant config/profiles, as run_experiment.sh --profile): the profile's
+    node sections first, the base file's values over them."""
+    if value in (None, ''):
+        return base
+    from ompr_experiments.cli.prepare_run import RunConfigError, load_profile
+    if not isinstance(value, str):
+        raise SpecError(source, 'profile', 'must be a profile name or a .yaml file')
+    if value.endswith(('.yaml', '.yml')) and not os.path.isabs(value):
+        value = os.path.join(os.path.dirname(source), value)
+    try:
+        profile, _ = load_profile(value)
+    except RunConfigError as error:
+        raise SpecError(source, 'profile', str(error))
+    merged = {node: dict(values) for node, values in profile.items()}
+    for node, values in base.items():
+        merged.setdefault(node, {}).update(values)
+    return merged
 
 
 def _list(value, source, key):

@@ -141,6 +141,11 @@ PARAMETERS = ParameterTable(NODE_NAME, [
               0.0, 10.0),
     _per_axis('friction_velocity', 1e-3, 'Coulomb friction regularisation F_c tanh(v / v_s)',
               'm/s / rad/s', 1e-9, 1.0),
+    # fidelity (the prototype profile, docs/assumptions.md P17, P18)
+    _per_axis('transmission_stiffness', 0.0, 'Stiffness of the transmission after the motor '
+              'encoder; 0: rigid', 'N/m (legs) / N*m/rad (heads)', 0.0, 1e12),
+    Param('command_latency', 0, 'Control periods between a command and the drives applying '
+          'it (fieldbus and drive cycle; lock-step too)', range=(0, 1000)),
 ])
 PARAMETER_NAMES = PARAMETERS.names
 _ARRAY_OPTIONS = tuple(p.name for p in PARAMETERS if p.length)
@@ -172,6 +177,7 @@ class ServoPlantNode(Node):
             control_period=self.T, inner_steps=values['inner_steps'], seed=values['seed'],
             dynamics_interval=values['dynamics_interval'],
             mass_scale=values['mass_scale'], mismatch_std=values['mismatch_std'],
+            command_latency=values['command_latency'],
             **{name: list(values[name]) for name in _ARRAY_OPTIONS})
         robot_file = values['robot_file'] or None
         self.robot = load_robot(robot_file)
