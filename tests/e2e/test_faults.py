@@ -16,16 +16,14 @@ runs both at once, each in a ROS domain of its own, a thread per run killing its
 """
 
 import math
-import os
 import subprocess
 import time
 
 import numpy as np
 import pytest
 import yaml
-from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
-from support import REPO, DomainPool
+from support import DomainPool
 from support import ScriptRun as Run
 
 pytestmark = pytest.mark.e2e

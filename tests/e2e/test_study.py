@@ -26,7 +26,7 @@ import psutil
 import pytest
 import yaml
 
-from support import REPO, non_loopback_addresses
+from support import non_loopback_addresses
 
 pytestmark = pytest.mark.e2e
 

@@ -17,7 +17,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ompr_experiments.nodes.marker_publisher import PARAMETER_NAMES, MarkerPublisher
 from ompr_kinematics.conversions import task_samples_to_msg
-from ompr_kinematics.core.robot_model import AXIS_NAMES
+from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError
 from ompr_kinematics.ros_common import UnknownParameterError
 from ompr_msgs.msg import ContourError, TaskReference
 
@@ -185,7 +185,7 @@ def test_with_wait_for_recorder_states_are_taken_once_both_outputs_are_recorded(
                                                ('robot_file', '/no/such/robot.yaml',
                                                 'robot.yaml')])
 def test_bad_parameters_are_refused_naming_them(ros_context, name, value, text):
-    with pytest.raises(Exception) as caught:
+    with pytest.raises((ValueError, RobotConfigError)) as caught:
         MarkerPublisher(context=ros_context, parameter_overrides=[Parameter(name, value=value)])
     assert text in str(caught.value)
 

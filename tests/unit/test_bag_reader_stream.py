@@ -359,7 +359,8 @@ def test_bad_bags_give_clear_errors(tmp_path):
     state = _state(0, AXIS_NAMES[:4])
     bag.put('/joint_states', state, T0)
     bag.close()
-    with pytest.raises(BagReadError, match='has no /joint_states it can use .*1 invalid.* head_phi'):
+    with pytest.raises(BagReadError,
+                       match='has no /joint_states it can use .*1 invalid.* head_phi'):
         read_run(str(tmp_path / 'names'))
     whole = _without(tmp_path, 'whole', ())
     mcap = bag_reader.mcap_file(whole)

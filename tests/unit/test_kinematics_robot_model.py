@@ -1,5 +1,6 @@
 """The robot description loader: defaults, servo merge, strict validation."""
 
+import dataclasses
 import copy
 import math
 import pathlib
@@ -57,7 +58,7 @@ def test_arrays_are_read_only_and_model_frozen():
     robot = load_robot()
     with pytest.raises(ValueError):
         robot.parallel.fixed_hinges[0, 0] = 1.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         robot.name = 'other'
 
 

@@ -40,7 +40,7 @@ def _series(*tfs):
     return num, den
 
 
-def _feedback(forward, back=(np.array([1.0]), np.array([1.0]))):
+def _feedback(forward, back=((1.0,), (1.0,))):
     """forward / (1 + forward * back), negative feedback."""
     fn, fd = forward
     bn, bd = back

@@ -74,7 +74,7 @@ def _series(*tfs):
     return num, den
 
 
-def _feedback(forward, back=(np.array([1.0]), np.array([1.0]))):
+def _feedback(forward, back=((1.0,), (1.0,))):
     fn, fd = forward
     bn, bd = back
     return np.polymul(fn, bd), np.polyadd(np.polymul(fd, bd), np.polymul(fn, bn))

@@ -20,7 +20,7 @@ from ompr_contour_ctrl.core.controller import ContourController
 from ompr_contour_ctrl.core.controller_config import (ControllerConfigError,
                                                       load_controller_config)
 from ompr_contour_ctrl.core.strategies import (Measurement, ReferenceSample, Command,
-                                               StrategyError, registry, strategy_class,
+                                               StrategyError, strategy_class,
                                                strategy_names)
 from ompr_contour_ctrl.core.strategies.contour_vector import contour_error_vector
 from ompr_contour_ctrl.core.strategies.mpcc_qp import (LENGTH, NX, PROGRESS,

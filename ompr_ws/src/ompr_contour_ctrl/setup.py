@@ -18,7 +18,9 @@ setup(
     maintainer='OMPR contour control developers',
     maintainer_email='ompr-dev@example.org',
     description=(
-        'OMPR trajectories (eq. 57, Fig. 4), Frenet frame and contour error models (eqs. 29-39), cross-coupling + feedforward contour control (eqs. 37-44, Fig. 7), and the planner and controller nodes.'
+        'OMPR trajectories (eq. 57, Fig. 4), Frenet frame and contour error models (eqs. 29-39), '
+        'cross-coupling + feedforward contour control (eqs. 37-44, Fig. 7), and the planner and '
+        'controller nodes.'
     ),
     license='Apache-2.0',
     entry_points={

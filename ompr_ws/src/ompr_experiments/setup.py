@@ -19,7 +19,8 @@ setup(
     maintainer='OMPR contour control developers',
     maintainer_email='ompr-dev@example.org',
     description=(
-        "OMPR experiments: rosbag2 MCAP recorder node, bag inspection tool, experiment configs and the paper's experiment matrix."
+        "OMPR experiments: rosbag2 MCAP recorder node, bag inspection tool, experiment configs and"
+        " the paper's experiment matrix."
     ),
     license='Apache-2.0',
     entry_points={

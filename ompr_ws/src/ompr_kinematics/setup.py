@@ -18,7 +18,9 @@ setup(
     maintainer='OMPR contour control developers',
     maintainer_email='ompr-dev@example.org',
     description=(
-        'OMPR robot model: frames (eq. 1), serial wrist inverse solution (eqs. 2-10), 3UPS+UP parallel kinematics (eqs. 11-24) and dynamics (eqs. 25-27), and the offline serial inverse solution node.'
+        'OMPR robot model: frames (eq. 1), serial wrist inverse solution (eqs. 2-10), 3UPS+UP '
+        'parallel kinematics (eqs. 11-24) and dynamics (eqs. 25-27), and the offline serial '
+        'inverse solution node.'
     ),
     license='Apache-2.0',
     entry_points={

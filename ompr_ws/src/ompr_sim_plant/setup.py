@@ -19,7 +19,8 @@ setup(
     maintainer='OMPR contour control developers',
     maintainer_email='ompr-dev@example.org',
     description=(
-        'OMPR parallel-module servo plant simulator (Fig. 8, eq. 36, dynamics eqs. 25-27) behind the servo command and joint state topics.'
+        'OMPR parallel-module servo plant simulator (Fig. 8, eq. 36, dynamics eqs. 25-27) behind '
+        'the servo command and joint state topics.'
     ),
     license='Apache-2.0',
     entry_points={

@@ -36,7 +36,7 @@ from ompr_contour_ctrl.core.controller_config import (STRATEGIES, ControllerConf
                                                       default_gains_file,
                                                       load_controller_config)
 from ompr_contour_ctrl.core.time_scaling import TIME_SCALINGS
-from ompr_contour_ctrl.core.trajectories import (TIMING_PARAMS, PathParameterError,
+from ompr_contour_ctrl.core.trajectories import (PathParameterError,
                                                  automatic_duration, build_path, plan,
                                                  resolve_spec)
 from ompr_contour_ctrl.nodes.trajectory_planner import parameter_names

@@ -114,9 +114,12 @@ def path_message(task, stamp_ns, frame_id='world'):
     return {'header': _header(stamp_ns, frame_id), 'poses': poses}
 
 
+DEFAULT_MARKERS = MarkerOptions()      # the marker_publisher node's defaults
+
+
 def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', versions_yaml='',
               robot_yaml=None, gains_yaml=None, start_wall_ns=None, chunk_size=None,
-              markers=MarkerOptions()):
+              markers=DEFAULT_MARKERS):
     """Write the run (RunData + simulate's extras) as a graph-format bag in `bag_dir`
     (created; refused when it exists and is not empty). Returns the BagMetadata.
     `markers`: the viewer scene's options (core.markers; what the marker_publisher node

@@ -332,8 +332,9 @@ class RobotScene:
         points, errors = self.trace
         if points.shape[0] >= 2:
             rgb = error_color(errors, self.options.color_range)
+            colors = np.hstack([rgb, np.ones((len(rgb), 1))])
             markers.append(marker(s, 'tool_trace', 0, LINE_STRIP, points, (1.0, 1.0, 1.0, 1.0),
-                                  (0.003, 0.0, 0.0), colors=np.hstack([rgb, np.ones((len(rgb), 1))])))
+                                  (0.003, 0.0, 0.0), colors=colors))
         text = 'contour error: unknown'
         if has_error:
             tip = g.tool + self.options.error_gain * np.asarray(error_world, float)

@@ -2,8 +2,9 @@
 
 No scheduler given: an embedded distributed.LocalCluster on this machine, one worker
 process per core (or --workers N), one thread each, every socket bound to 127.0.0.1 (the
-scheduler's HTTP endpoint, the dashboard when bokeh is installed, on a free port). `--scheduler tcp://HOST:8786`: any running Dask cluster (`dask
-scheduler` / `dask worker`, dask-jobqueue, Kubernetes); its workers need the project
+scheduler's HTTP endpoint, the dashboard when bokeh is installed, on a free port).
+`--scheduler tcp://HOST:8786`: any running Dask cluster (`dask scheduler` /
+`dask worker`, dask-jobqueue, Kubernetes); its workers need the project
 installed (docs/studies.md). Cells are submitted as tasks (`cell_run.run_cell`); rows are
 written as they complete, in completion order; a cell whose worker is lost comes back
 from the scheduler as an error and becomes a failed row. Ctrl-C cancels what is not done,

@@ -2,11 +2,11 @@
 
 For every metric the spec kept (and the stability margins when it asked for them): the
 mean, the 95th percentile and the worst value (the largest error; the smallest margin)
-per strategy, and per strategy and value of each swept axis that has at most
-MAX_LEVELS values (random axes are plotted only); PNG plots of each metric against each numeric swept axis (one colour
-per strategy) and box plots per strategy; a markdown summary (summary.md) with the
-tables, the plots and the failed cells with their errors. Failed cells are left out of
-the statistics and counted.
+per strategy, and per strategy and value of each swept axis that has at most MAX_LEVELS
+values (random axes are plotted only); PNG plots of each metric against each numeric
+swept axis (one colour per strategy) and box plots per strategy; a markdown summary
+(summary.md) with the tables, the plots and the failed cells with their errors. Failed
+cells are left out of the statistics and counted.
 """
 
 import json

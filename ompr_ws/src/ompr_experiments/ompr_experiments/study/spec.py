@@ -12,7 +12,8 @@ A value is addressed by one name everywhere (fixed, axes, tune parameters):
   command_delay                                    control periods between a state and the
                                                    command computed from it (batch only)
   <node>.<parameter>                               a node parameter, e.g.
-                                                   servo_plant.mass_scale, trajectory_planner.arc.sweep
+                                                   servo_plant.mass_scale,
+                                                   trajectory_planner.arc.sweep
   gains.<key>... / robot.<key>...                  a key of the gains / robot YAML file, e.g.
                                                    gains.strategies.ff_ccc.cross_coupling_controller.kp
 """

@@ -7,9 +7,10 @@ trial's value: the worst (largest) objective figure over its cells, e.g. the max
 error over a set of paths and a Monte Carlo set of plant mismatches. Each cell also
 computes the linearised loop's margins (analysis margins); the constraint is the worst
 gain margin >= tune.min_gain_margin (Trial.set_constraint, which TPE models: an
-infeasible trial keeps its value but is never the best). A cell the controller's own start-up check refuses
-(stability.check_gains: StabilityError) makes its trial FAIL (infeasible), and the
-tuning goes on. Trial 0 is the base gains (the defaults) when they lie in the ranges.
+infeasible trial keeps its value but is never the best). A cell the controller's own
+start-up check refuses (stability.check_gains: StabilityError) makes its trial FAIL
+(infeasible), and the tuning goes on. Trial 0 is the base gains (the defaults) when they
+lie in the ranges.
 
 DIR gets: optuna.db (the Optuna study, SQLite: resumable), trials.csv (one row per trial:
 state, value, worst gain margin, feasible, parameters, error), history.png (the

@@ -253,9 +253,10 @@ def check_joint_state(msg, bounds, period_ns, topic='/joint_states'):
 def check_servo_command(msg, bounds, period_ns, topic='/ompr/servo_command', stamp=True):
     """Check an ompr_msgs/ServoCommand (or a view of one).
 
-    Rules: header.stamp = step_index T (`stamp=False`: only a valid time); mode MODE_RUN (0) or MODE_HOLD (1); the four
-    arrays: 5 finite values each; in MODE_RUN the position reference and the position
-    loop input (position_reference + compensation, Fig. 7 eq. 43) within `bounds`.
+    Rules: header.stamp = step_index T (`stamp=False`: only a valid time); mode MODE_RUN (0)
+    or MODE_HOLD (1); the four arrays: 5 finite values each; in MODE_RUN the position
+    reference and the position loop input (position_reference + compensation, Fig. 7 eq. 43)
+    within `bounds`.
     Returns the step index."""
     k = int(msg.step_index)
     ns = check_stamp(topic, msg.header.stamp)

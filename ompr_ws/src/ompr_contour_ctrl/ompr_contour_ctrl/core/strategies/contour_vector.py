@@ -18,7 +18,6 @@ C(z) is the PID of cross_coupling.py per world axis, and the world correction go
 legs by J_e (eq. 43). Speed and torque feedforward are optional (off as published).
 """
 
-import numpy as np
 
 from .base import Strategy
 from .variable_gain import (CROSS_COUPLING_PARAMETERS, FEEDFORWARD_PARAMETERS,
