@@ -28,6 +28,9 @@ Every figure is measured in this run, next to its reference:
   realtime_soak           1 kHz real-time mode for --soak s (default 60): deadline misses
                           (late + missing commands, overruns, stale holds) and the command
                           latency p50 / p99 / max from the plant's summary
+  writer_guard_take_us, raw_take_us, writer_guard_cost_us, writer_guard_vs_raw
+                          bench_writer_guard.py: a message taken with its writer's GID
+                          (the guarded inputs of every node) against rclpy's raw take
   study_cells_per_s, study_overhead, study_monte_carlo_s
                           bench_study.py: the studies on an embedded Dask LocalCluster
                           (cells per second at 1 and 2 workers, a cell against the bare
@@ -174,6 +177,10 @@ def _pass_through(script, options, timeout):
         print(json.dumps(figure), flush=True)
 
 
+def writer_guard(quick):
+    _pass_through('bench_writer_guard.py', ['--rounds', '1' if quick else '5'], 900)
+
+
 def study(cells, mc_cells, repeat):
     _pass_through('bench_study.py', ['--cells', str(cells), '--mc-cells', str(mc_cells),
                                      '--repeat', str(repeat)], 3600)
@@ -279,7 +286,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true')
     parser.add_argument('--skip', default='', help='comma separated: lockstep, hotpath, '
-                        'strategies, rss, soak, study')
+                        'strategies, guard, rss, soak, study')
     parser.add_argument('--lockstep-s', type=float, default=10.5)
     parser.add_argument('--pingpong-s', type=float, default=5.0)
     parser.add_argument('--rounds', type=int, default=5, help='rounds of the lock-step '
@@ -314,6 +321,8 @@ def main(argv=None):
             hotpath(args.repeat)
         if 'strategies' not in skip:
             strategies(args.quick)
+        if 'guard' not in skip:
+            writer_guard(args.quick)
         if 'soak' not in skip:
             realtime_soak(work, args.soak)
         if 'rss' not in skip:

@@ -4,7 +4,7 @@
 #
 #   benchmarks/run.sh            # full: ~15-25 min on 2 cores (10 min simulated recorder run)
 #   benchmarks/run.sh --quick    # short versions of everything (~5-8 min on 2 cores), a smoke run
-#   benchmarks/run.sh --skip rss,soak,study
+#   benchmarks/run.sh --skip rss,soak,study     (names: lockstep, hotpath, strategies, guard, rss, soak, study)
 #
 # Figures: pingpong_hz, lockstep_steps_hz, lockstep_vs_pingpong (and both again as
 # lockstep_composed_*: plant and controller in one process), batch_rtf, controller_step_us,
