@@ -51,17 +51,21 @@ from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_joint_reference,
                                                  check_servo_command)
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
-from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
+from ompr_kinematics.parameter_table import declare_table
 from ompr_kinematics.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, LATCHED,
                                         STREAM, check_parameters, run_node)
-from ompr_kinematics.writer_guard import POLICIES, GuardedInput
+from ompr_kinematics.writer_guard import GuardedInput
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
 
 from ..conversions import (ServoCommandReader, StateImages, read_servo_command_bytes,
                            stamp_of_step)
-from ..core.plant import MODE_HOLD, CommandError, PlantOptions, PlantState, ServoPlant
+from ..core.plant import MODE_HOLD, CommandError, PlantState, ServoPlant
+# The parameter table lives beside the node (no rclpy); its names are re-exported
+# here, where prepare_run, the catalog and the tests import them.
+from ..plant_parameters import NODE_NAME, PARAMETER_NAMES, PARAMETERS, plant_options
 
-NODE_NAME = 'servo_plant'
+__all__ = ['NODE_NAME', 'PARAMETERS', 'PARAMETER_NAMES', 'ServoPlantNode', 'main']
+
 JOINT_REFERENCE_TOPIC = '/ompr/joint_reference'
 COMMAND_TOPIC = '/ompr/servo_command'
 JOINT_STATE_TOPIC = '/joint_states'
@@ -72,83 +76,6 @@ FAULT_TOPIC = '/ompr/fault'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 
 _WAITING, _RUNNING, _DONE = 'waiting', 'running', 'done'
-_AXES = ', '.join(AXIS_NAMES)
-
-
-def _per_axis(name, default, description, unit, lo, hi):
-    """A 5-value parameter, one value per axis in AXIS_NAMES order."""
-    return Param(name, [float(default)] * len(AXIS_NAMES),
-                 '%s (5 values: %s)' % (description, _AXES), unit=unit, length=len(AXIS_NAMES),
-                 range=(lo, hi))
-
-
-# The node's parameters (declared at once; prepare_run checks parameter files against
-# the table before any node starts; ompr_experiments.cli.catalog lists it).
-PARAMETERS = ParameterTable(NODE_NAME, [
-    Param('robot_file', '', 'Robot description YAML (empty: the ompr_kinematics default)'),
-    Param('mode', 'lockstep', "'lockstep' (wait for the command of every step: "
-          "deterministic) or 'realtime' (wall-clock period, latest command)",
-          choices=('lockstep', 'realtime')),
-    Param('control_rate', 1000.0, 'Command/state exchange rate (a whole number of ns per '
-          'period)', unit='Hz', range=(1.0, 20000.0)),
-    Param('inner_steps', 5, 'Inner integration steps per control period', range=(1, 200)),
-    Param('dynamics_interval', 1, 'Evaluate the leg-space dynamics every this many periods',
-          range=(1, 100)),
-    Param('command_timeout', 5.0, 'Lock-step: wall time to wait for the command of a step '
-          'before the plant brakes, raises a fault and exits 1', unit='s',
-          range=(0.001, 3600.0)),
-    Param('startup_timeout', 60.0, 'Wall time to wait for the joint reference and the '
-          'subscribers, and for the answer to state 0 (0: forever)', unit='s',
-          range=(0.0, 86400.0)),
-    Param('republish_period', 0.1, 'Republish a state that waits for its command this '
-          'often (wall)', unit='s', range=(0.001, 60.0)),
-    Param('expected_subscribers', 1, 'Subscribers of /joint_states to wait for before '
-          'state 0', range=(0, 100)),
-    Param('settle_time', 0.5, 'Sim time simulated after the last reference sample',
-          unit='s', range=(0.0, 3600.0)),
-    Param('stale_command_limit', 0.02, 'Real time: a latest command older than this (sim '
-          'time) makes the plant hold, which stops the run (Fault realtime_hold, exit 1)',
-          unit='s', range=(0.0, 60.0)),
-    Param('deadline_miss_limit', 0.05, "Real time: the largest share of the run's control "
-          'periods whose command may come late (older than the step) or not at all; one '
-          'more stops the run (Fault deadline_misses, exit 1)', range=(0.0, 1.0)),
-    Param('brake_time', 2.0, 'On a fault: sim time at most to brake to rest', unit='s',
-          range=(0.0, 60.0)),
-    Param('diagnostics_period', 1.0, 'Publish /diagnostics this often (wall)', unit='s',
-          range=(0.01, 3600.0)),
-    Param('seed', 0, 'Seed of every random draw of the plant', range=(0, 2 ** 31 - 1)),
-    Param('foreign_writers', 'reject', 'A second publisher on /ompr/servo_command or '
-          "/ompr/joint_reference: 'reject' (drop and count its messages, warn once) or "
-          "'fault' (the same, and brake and stop the run)", choices=POLICIES),
-    Param('mass_scale', 1.0, 'Plant / nominal masses and inertias (mismatch)',
-          range=(0.1, 10.0)),
-    Param('mismatch_std', 0.0, 'Random (seeded) relative spread of mass and friction',
-          range=(0.0, 0.49)),
-    _per_axis('encoder_resolution', 0.0, 'Encoder count; 0: no quantisation',
-              'm (legs) / rad (heads)', 0.0, 1.0),
-    _per_axis('position_noise_std', 0.0, 'Measured position noise (white Gaussian)',
-              'm / rad', 0.0, 1.0),
-    _per_axis('velocity_noise_std', 0.0, 'Measured velocity noise', 'm/s / rad/s', 0.0, 10.0),
-    _per_axis('disturbance_force', 0.0, 'Constant load disturbance', 'N (legs) / N*m (heads)',
-              -1e6, 1e6),
-    _per_axis('disturbance_std', 0.0, 'Random load disturbance per period', 'N / N*m',
-              0.0, 1e6),
-    _per_axis('disturbance_amplitude', 0.0, 'Sinusoidal load disturbance amplitude',
-              'N / N*m', 0.0, 1e6),
-    _per_axis('disturbance_frequency', 0.0, 'Sinusoidal load disturbance frequency', 'Hz',
-              0.0, 1e4),
-    _per_axis('friction_scale', 1.0, 'Plant / nominal Coulomb and viscous friction', '',
-              0.0, 10.0),
-    _per_axis('friction_velocity', 1e-3, 'Coulomb friction regularisation F_c tanh(v / v_s)',
-              'm/s / rad/s', 1e-9, 1.0),
-    # fidelity (the prototype profile, docs/assumptions.md P17, P18)
-    _per_axis('transmission_stiffness', 0.0, 'Stiffness of the transmission after the motor '
-              'encoder; 0: rigid', 'N/m (legs) / N*m/rad (heads)', 0.0, 1e12),
-    Param('command_latency', 0, 'Control periods between a command and the drives applying '
-          'it (fieldbus and drive cycle; lock-step too)', range=(0, 1000)),
-])
-PARAMETER_NAMES = PARAMETERS.names
-_ARRAY_OPTIONS = tuple(p.name for p in PARAMETERS if p.length)
 
 
 class ServoPlantNode(Node):
@@ -173,12 +100,7 @@ class ServoPlantNode(Node):
         self.stale_command_limit = values['stale_command_limit']
         self.deadline_miss_limit = values['deadline_miss_limit']
         self.brake_time = values['brake_time']
-        options = PlantOptions(
-            control_period=self.T, inner_steps=values['inner_steps'], seed=values['seed'],
-            dynamics_interval=values['dynamics_interval'],
-            mass_scale=values['mass_scale'], mismatch_std=values['mismatch_std'],
-            command_latency=values['command_latency'],
-            **{name: list(values[name]) for name in _ARRAY_OPTIONS})
+        options = plant_options(values, self.T)
         robot_file = values['robot_file'] or None
         self.robot = load_robot(robot_file)
         self.plant = ServoPlant(self.robot, options)
@@ -189,6 +111,26 @@ class ServoPlantNode(Node):
         self.state = PlantState()
         self.command_reader = ServoCommandReader()
 
+        self._create_endpoints(values['foreign_writers'])
+        self._reset_run_state()
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        tick = min(0.01, self.republish_period / 2.0, max(self.command_timeout / 10.0, 1e-3))
+        self.create_timer(tick, self.on_tick, clock=steady)
+        self.create_timer(values['diagnostics_period'], self.publish_diagnostics, clock=steady)
+        self.step_timer = None
+        if self.mode == 'realtime':
+            self.step_timer = self.create_timer(self.T, self.on_realtime_step, clock=steady,
+                                                autostart=False)
+        check_parameters(self)
+        self.get_logger().info(
+            '%s mode, %g Hz, %d inner steps (h = %.1f us), seed %d, robot %s; waiting for '
+            'the joint reference and %d subscriber(s) of %s'
+            % (self.mode, rate, self.plant.inner_steps, self.plant.h * 1e6, options.seed,
+               self.robot.source, self.expected_subscribers, JOINT_STATE_TOPIC))
+
+    def _create_endpoints(self, foreign_writers):
+        """The publishers, and the guarded inputs (one writer each)."""
         self.joint_pub = self.create_publisher(JointState, JOINT_STATE_TOPIC, STREAM)
         self.pose_pub = self.create_publisher(PoseStamped, TOOL_POSE_TOPIC, STREAM)
         self.twist_pub = self.create_publisher(TwistStamped, TOOL_TWIST_TOPIC, STREAM)
@@ -198,7 +140,7 @@ class ServoPlantNode(Node):
                                               DIAGNOSTICS_QOS)
         self.bounds = Bounds.from_model(self.robot)
         self.reference_data = None      # CDR bytes of the joint reference held
-        self.inputs = GuardedInput(self, values['foreign_writers'], self.on_foreign_writer)
+        self.inputs = GuardedInput(self, foreign_writers, self.on_foreign_writer)
         self.inputs.subscribe(JointReference, JOINT_REFERENCE_TOPIC, LATCHED,
                               self.on_raw_reference)
         self.inputs.subscribe(ServoCommand, COMMAND_TOPIC, STREAM, self.on_raw_command)
@@ -206,7 +148,8 @@ class ServoPlantNode(Node):
         # checked on the tick timer, not per step
         self.clock_wanted = True
 
-        # run state
+    def _reset_run_state(self):
+        """The run's state before the joint reference: waiting, step 0, no counts."""
         self.phase = _WAITING
         self.done = False
         self.exit_code = None
@@ -232,21 +175,6 @@ class ServoPlantNode(Node):
         self.latest_time = None
         self.fault_codes = set()
         self.max_effort = np.zeros(len(AXIS_NAMES))
-
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        tick = min(0.01, self.republish_period / 2.0, max(self.command_timeout / 10.0, 1e-3))
-        self.create_timer(tick, self.on_tick, clock=steady)
-        self.create_timer(values['diagnostics_period'], self.publish_diagnostics, clock=steady)
-        self.step_timer = None
-        if self.mode == 'realtime':
-            self.step_timer = self.create_timer(self.T, self.on_realtime_step, clock=steady,
-                                                autostart=False)
-        check_parameters(self)
-        self.get_logger().info(
-            '%s mode, %g Hz, %d inner steps (h = %.1f us), seed %d, robot %s; waiting for '
-            'the joint reference and %d subscriber(s) of %s'
-            % (self.mode, rate, self.plant.inner_steps, self.plant.h * 1e6, options.seed,
-               self.robot.source, self.expected_subscribers, JOINT_STATE_TOPIC))
 
     # ---------------------------------------------------------------------- reference
     def destroy_node(self):
