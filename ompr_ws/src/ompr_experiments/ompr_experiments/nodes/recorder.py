@@ -28,12 +28,8 @@ SIGINT / SIGTERM: keeps taking messages until none came for 50 ms (at most
 
 import collections
 import contextlib
-import datetime
-import importlib
 import os
-import platform
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -41,181 +37,41 @@ import time
 import rclpy
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallbacks
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from ompr_experiments.core import bag_metadata as bm
 from ompr_experiments.core import schema as schema_mod
-from ompr_experiments.core.bag_writer import BagWriter, BagWriterError, DEFAULT_CHUNK_SIZE
-from ompr_experiments.core.recorded_topics import (DEFAULT_TOPIC_NAMES, GRAPH_TOPICS_BY_NAME,
-                                                   RUN_DESCRIPTION_TOPIC, adapt_request)
-from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
-                                             declare_table)
+from ompr_experiments.core.bag_writer import BagWriter, BagWriterError, RUN_DESCRIPTION_TYPE
+from ompr_experiments.core.recorded_topics import GRAPH_TOPICS_BY_NAME, RUN_DESCRIPTION_TOPIC
+# The pure parts (core.recording) and the streams (recorder_streams); the names callers
+# import from this module are re-exported.
+from ompr_experiments.core.recording import (DESCRIPTION_FIELDS, RecorderError, close_summary,
+                                             default_output, description_fields,
+                                             lower_priority, read_run_texts, run_custom_data,
+                                             select_topics, versions_yaml)
+from ompr_experiments.recorder_streams import (discovered_stream, graph_stream,
+                                               offered_profile, open_raw_subscription,
+                                               take_available, teardown_stream)
+from ompr_experiments.recorder_parameters import NODE_NAME, PARAMETER_NAMES, PARAMETERS
+from ompr_kinematics.parameter_table import ParameterValueError, declare_table
 from ompr_kinematics import startup
-from ompr_kinematics.ros_common import UnknownParameterError, check_parameters, make_executor
+from ompr_kinematics.ros_common import (LATCHED, UnknownParameterError, check_parameters,
+                                        make_executor)
 
-NODE_NAME = 'recorder'
+__all__ = ['NODE_NAME', 'PARAMETERS', 'PARAMETER_NAMES', 'Recorder', 'RecorderError',
+           'lower_priority', 'main', 'offered_profile', 'versions_yaml']
+
 EXIT_INVALID_PARAMETER = 2
 EXIT_FAILURE = 1
-RUN_DESCRIPTION_TYPE = 'ompr_msgs/msg/RunDescription'
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _DISCOVERY_PERIOD = 0.1     # s, graph checks (also bounds the reaction time to signals)
 _WRITER_PERIOD = 0.02       # s, how often the writer thread drains the queue
 _CAPTURE_WAIT_NS = 200_000_000
 _QUIET = 0.05               # s without a message that ends the drain
 _LOST_POLL = 0.5            # s between polls of the middleware's message-lost status
 _LOST_WARN_PERIOD = 5.0     # s between two warnings about lost messages
-# The node's parameters (declared at once; prepare_run checks parameter files against
-# the table before any node starts; ompr_experiments.cli.catalog lists it).
-PARAMETERS = ParameterTable(NODE_NAME, [
-    Param('output', '', 'Bag directory to create (refused if it holds anything but logs/); '
-          'empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory'),
-    Param('topics', list(DEFAULT_TOPIC_NAMES), 'Topics to record; default: every topic of '
-          'docs/architecture.md. A topic outside that table is subscribed when a publisher '
-          'appears (its type and QoS are then taken from the graph).'),
-    Param('run_id', '', 'Unique name of the run; empty: the bag directory name'),
-    Param('strategy', '', 'Control strategy of the run (pid, ccc, ff_ccc, ...)'),
-    Param('path', '', 'Path preset of the run (line, arc, ..., csv:<file>)'),
-    Param('mode', '', 'Time mode of the run: lockstep or realtime'),
-    Param('seed', 0, 'Seed of every random generator of the run', range=(0, 2 ** 32 - 1)),
-    Param('control_rate', 0.0, 'Plant/controller exchange rate', unit='Hz', range=(0.0, 1e7)),
-    Param('robot_file', '', 'Robot description YAML used by the run (its text is stored in '
-          'the run description)'),
-    Param('gains_file', '', 'Controller gains YAML of the run (its text is stored in the run '
-          'description)'),
-    Param('parameters_yaml', '', 'Every parameter of every node of the run as YAML text'),
-    Param('parameters_file', '', 'File with the parameters of the run (used when '
-          'parameters_yaml is empty)'),
-    Param('chunk_size', DEFAULT_CHUNK_SIZE, 'Bytes of messages per MCAP chunk',
-          unit='bytes', range=(1024, 1 << 30)),
-    Param('snapshot_period', 1.0, 'Time between chunk flushes with a metadata.yaml snapshot '
-          '(what a SIGKILL can lose at most); 0 disables them', unit='s',
-          range=(0.0, 3600.0)),
-    Param('drain_timeout', 0.5, 'Time at most to keep taking pending messages when stopping',
-          unit='s', range=(0.0, 60.0)),
-    Param('capture', 'thread', "'thread': a capture thread with its own wait set takes the "
-          "messages; 'executor': subscription callbacks of the executor spinning this node "
-          'do', choices=('thread', 'executor')),
-    Param('capture_period', 0.005, "Time the capture thread lets messages collect in the "
-          "subscriptions' histories between two takes (fewer wake-ups of the recorder, the "
-          'graph never waits for it; the histories hold 1000 messages per topic); 0: take '
-          'each message as it comes', unit='s', range=(0.0, 0.1)),
-    Param('nice', 0, 'Scheduling niceness for every thread of the recorder process (Linux, '
-          'applied by main()); e.g. 10: on a busy CPU the plant and the controller run '
-          'first, but a recorder starved for longer than its 1000-deep reader histories '
-          'last loses the oldest messages; 0 leaves it as started', range=(0, 19)),
-    Param('max_queue', 200000, 'Messages buffered between capture and writer before new '
-          'ones are dropped (and counted)', range=(100, 10 ** 8)),
-])
-PARAMETER_NAMES = PARAMETERS.names
-
-
-class RecorderError(RuntimeError):
-    """Invalid recorder parameters or an output that cannot be written."""
-
-
-def _message_class(type_name):
-    package, namespace, name = schema_mod.split_type_name(type_name)
-    try:
-        module = importlib.import_module('%s.%s' % (package, namespace))
-        return getattr(module, name)
-    except (ImportError, AttributeError):
-        raise RecorderError("message type %s is not importable (is its package built and "
-                            "sourced?)" % type_name) from None
-
-
-def _duration_pair(duration):
-    nanoseconds = int(duration.nanoseconds)
-    return nanoseconds // 10 ** 9, nanoseconds % 10 ** 9
-
-
-def offered_profile(qos):
-    """bag_metadata.QosProfile of an rclpy QoSProfile (as rosbag2 serializes rmw profiles)."""
-    return bm.QosProfile(
-        history=qos.history.name.lower(), depth=int(qos.depth),
-        reliability=qos.reliability.name.lower(), durability=qos.durability.name.lower(),
-        deadline=_duration_pair(qos.deadline), lifespan=_duration_pair(qos.lifespan),
-        liveliness=qos.liveliness.name.lower(),
-        liveliness_lease_duration=_duration_pair(qos.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
-
-
-def _request_qos(reliability, durability, depth):
-    """The recorder's subscription QoS; depth None: keep all (recorded_topics)."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL if depth is None else HistoryPolicy.KEEP_LAST,
-        depth=depth or 0,
-        reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
-                     else ReliabilityPolicy.BEST_EFFORT),
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if durability == 'transient_local'
-                    else DurabilityPolicy.VOLATILE))
-
-
-def _version(distribution_names, module_name=None):
-    from importlib.metadata import PackageNotFoundError, version
-    for name in distribution_names:
-        try:
-            return version(name)
-        except PackageNotFoundError:
-            continue
-    if module_name:
-        try:
-            return str(getattr(importlib.import_module(module_name), '__version__', 'unknown'))
-        except ImportError:
-            return 'absent'
-    return 'unknown'
-
-
-def _git_commit():
-    repo = os.environ.get('OMPR_REPO') or os.path.dirname(os.path.abspath(__file__))
-    try:
-        result = subprocess.run(['git', '-C', repo, 'rev-parse', 'HEAD'], capture_output=True,
-                                text=True, timeout=2.0, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
-    return result.stdout.strip() if result.returncode == 0 else 'unknown'
-
-
-def versions_yaml():
-    """The versions of the run as YAML text (RunDescription.versions_yaml)."""
-    entries = [
-        ('project', _version(['ompr-experiments', 'ompr_experiments'])),
-        ('git_commit', _git_commit()),
-        ('python', platform.python_version()),
-        ('rclpy', _version(['rclpy', 'ros-jazzy-rclpy'])),
-        ('numpy', _version(['numpy'], 'numpy')),
-        ('scipy', _version(['scipy'], 'scipy')),
-        ('mcap', _version(['mcap'])),
-        ('ros_distro', os.environ.get('ROS_DISTRO', bm.ROS_DISTRO)),
-        ('rmw_implementation', os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')),
-    ]
-    return ''.join('%s: %s\n' % (key, bm.yaml_scalar(value)) for key, value in entries)
-
-
-class _Stream:
-    """One recorded topic: its subscription and what the bag needs to know about it."""
-
-    __slots__ = ('name', 'type', 'msg_class', 'request', 'expected_offer', 'handle',
-                 'subscription', 'pointer', 'received', 'registered', 'lost_event', 'lost')
-
-    def __init__(self, name, type_name, msg_class, request, expected_offer):
-        self.name = name
-        self.type = type_name
-        self.msg_class = msg_class
-        self.request = request
-        self.expected_offer = expected_offer
-        self.handle = None           # rclpy C subscription (capture thread mode)
-        self.subscription = None     # rclpy Subscription (executor mode)
-        self.pointer = None
-        self.received = 0
-        self.registered = False
-        self.lost_event = None       # rcl message-lost event of `handle` (capture thread)
-        self.lost = 0                # messages the middleware reports lost to this reader
 
 
 class Recorder(Node):
@@ -259,89 +115,59 @@ class Recorder(Node):
 
     # ----------------------------------------------------------------- setup
     def _configure(self):
-        values = declare_table(self, PARAMETERS)
-        output, topics, run_id = values['output'], values['topics'], values['run_id']
-        strategy, path, mode, seed = (values[k] for k in ('strategy', 'path', 'mode', 'seed'))
-        control_rate, robot_file, gains_file = (values[k] for k in (
-            'control_rate', 'robot_file', 'gains_file'))
-        parameters_yaml, parameters_file = values['parameters_yaml'], values['parameters_file']
-        chunk_size = values['chunk_size']
-        for name in ('snapshot_period', 'drain_timeout', 'capture', 'capture_period', 'nice',
-                     'max_queue'):
-            setattr(self, name, values[name])
-        if isinstance(topics, str) or not all(isinstance(t, str) and t for t in topics):
-            raise RecorderError('parameter topics must be a non-empty list of topic names')
-        self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
-        check_parameters(self)
-
-        if not output:
-            output = datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
-        texts = {}
-        for key, filename in (('robot_yaml', robot_file), ('gains_yaml', gains_file),
-                              ('parameters_yaml', parameters_file)):
-            if filename:
-                try:
-                    with open(filename, encoding='utf-8') as stream:
-                        texts[key] = stream.read()
-                except (OSError, UnicodeDecodeError) as error:
-                    raise RecorderError('cannot read %s %s: %s'
-                                        % (key.replace('_yaml', ' file'), filename, error)) \
-                        from None
-        if parameters_yaml:
-            texts['parameters_yaml'] = parameters_yaml
-        self.bag_dir = os.path.abspath(output)
-        run_id = run_id or os.path.basename(self.bag_dir)
-        custom = {'run_id': run_id}
-        for key, value in (('strategy', strategy), ('path', path), ('mode', mode),
-                           ('robot_file', robot_file), ('gains_file', gains_file)):
-            if value:
-                custom[key] = value
-        custom['seed'] = str(seed)
-        if control_rate:
-            custom['control_rate'] = repr(float(control_rate))
-        custom['recorder'] = 'ompr_experiments recorder'
-        custom['start_wall_time_ns'] = str(time.time_ns())   # header stamps are sim time
-
+        values = self._read_parameters()
+        self.bag_dir = os.path.abspath(values['output'] or default_output())
+        run_id = values['run_id'] or os.path.basename(self.bag_dir)
+        texts = read_run_texts(values['robot_file'], values['gains_file'],
+                               values['parameters_file'], values['parameters_yaml'])
         # streams first (type checks), then the bag (which creates the directory)
-        resolved = []
-        for topic in topics:
-            name = self.resolve_topic_name(topic)
-            if name == self.resolve_topic_name(RUN_DESCRIPTION_TOPIC):
-                continue            # published and stored by this node itself
-            if name in (n for n, _ in resolved):
-                continue
-            resolved.append((name, topic))
-        for name, topic in resolved:
+        description_topic = self.resolve_topic_name(RUN_DESCRIPTION_TOPIC)
+        for name, _ in select_topics(values['topics'], self.resolve_topic_name,
+                                     description_topic):
             known = GRAPH_TOPICS_BY_NAME.get(name)
             if known is None:
                 self._pending_topics.append(name)
                 continue
-            request = _request_qos(known.reliability, known.durability, known.request_depth())
-            self._streams.append(_Stream(name, known.type, _message_class(known.type), request,
-                                         known.offered_profile()))
-        self._bag = BagWriter(self.bag_dir, custom_data=custom, chunk_size=chunk_size)
+            self._streams.append(graph_stream(name, known))
+        self._bag = BagWriter(self.bag_dir, custom_data=run_custom_data(run_id, values),
+                              chunk_size=values['chunk_size'])
+        self._publish_run_description(description_fields(run_id, values, texts),
+                                      description_topic)
+        for stream in self._streams:
+            self._subscribe(stream)
+        self._start_threads()
+        recorded = len(self._streams) + 1
+        message = 'recording %d topics to %s' % (recorded, self.bag_dir)
+        if self._pending_topics:
+            message += ' (%d more when a publisher appears: %s)' % (
+                len(self._pending_topics), ', '.join(self._pending_topics))
+        self.get_logger().info(message)
 
-        # the run description: published latched, and stored in the bag
+    def _read_parameters(self):
+        """Declare the table; the values, the threads' settings kept on the node."""
+        values = declare_table(self, PARAMETERS)
+        for name in ('snapshot_period', 'drain_timeout', 'capture', 'capture_period', 'nice',
+                     'max_queue'):
+            setattr(self, name, values[name])
+        topics = values['topics']
+        if isinstance(topics, str) or not all(isinstance(t, str) and t for t in topics):
+            raise RecorderError('parameter topics must be a non-empty list of topic names')
+        self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        check_parameters(self)
+        return values
+
+    def _publish_run_description(self, fields, description_topic):
+        """Publish the run description latched, and store it in the bag."""
         from ompr_msgs.msg import RunDescription
         description = RunDescription()
         # header stamp 0: the run's sim time at its start (every header stamp of a bag is on
         # the plant's clock, docs/bags.md); the wall-clock start is in the bag's custom_data
-        description.run_id = run_id
-        description.strategy = strategy
-        description.path = path
-        description.mode = mode
-        description.seed = int(seed)
-        description.control_rate = float(control_rate)
-        description.robot_file = robot_file
-        description.robot_yaml = texts.get('robot_yaml', '')
-        description.gains_yaml = texts.get('gains_yaml', '')
-        description.parameters_yaml = texts.get('parameters_yaml', '')
-        description.versions_yaml = versions_yaml()
+        for field, value in fields.items():
+            setattr(description, field, value)
         self.run_description = description
         self._description_publisher = self.create_publisher(RunDescription,
-                                                            RUN_DESCRIPTION_TOPIC, LATCHED_QOS)
+                                                            RUN_DESCRIPTION_TOPIC, LATCHED)
         self._description_publisher.publish(description)
-        description_topic = self.resolve_topic_name(RUN_DESCRIPTION_TOPIC)
         offers, type_hash = self._graph_offers(description_topic, RUN_DESCRIPTION_TYPE)
         # Stored through the bag's own CDR encoder rather than rclpy's serialize_message,
         # whose buffer carries uninitialised padding and, for some types, trailing bytes
@@ -350,16 +176,14 @@ class Recorder(Node):
             {'header': {'stamp': {'sec': description.header.stamp.sec,
                                   'nanosec': description.header.stamp.nanosec},
                         'frame_id': description.header.frame_id},
-             **{field: getattr(description, field) for field in (
-                 'run_id', 'strategy', 'path', 'mode', 'seed', 'control_rate', 'robot_file',
-                 'robot_yaml', 'gains_yaml', 'parameters_yaml', 'versions_yaml')}},
+             **{field: getattr(description, field) for field in DESCRIPTION_FIELDS}},
             log_time=self._receive_time(0),
             offered_qos_profiles=offers or [bm.QosProfile(history='unknown', depth=0,
                                                           durability='transient_local')],
             type_description_hash=type_hash, topic=description_topic)
 
-        for stream in self._streams:
-            self._subscribe(stream)
+    def _start_threads(self):
+        """The writer thread, the capture thread (capture: thread), the discovery timer."""
         self._writer_thread = threading.Thread(target=self._writer_loop, name='recorder-writer',
                                                daemon=True)
         self._writer_thread.start()
@@ -373,30 +197,10 @@ class Recorder(Node):
         self._discovery_timer = self.create_timer(
             _DISCOVERY_PERIOD, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.context.on_shutdown(self._on_context_shutdown)
-        recorded = len(self._streams) + 1
-        message = 'recording %d topics to %s' % (recorded, self.bag_dir)
-        if self._pending_topics:
-            message += ' (%d more when a publisher appears: %s)' % (
-                len(self._pending_topics), ', '.join(self._pending_topics))
-        self.get_logger().info(message)
 
     def _subscribe(self, stream):
         if self.capture == 'thread':
-            from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-            from rclpy.type_support import check_is_valid_msg_type
-            check_is_valid_msg_type(stream.msg_class)
-            # Created on this node (it shows in the graph as the recorder's subscription)
-            # but not through create_subscription: no executor ever takes its messages,
-            # the capture thread does.
-            with self.handle:
-                stream.handle = _rclpy.Subscription(self.handle, stream.msg_class, stream.name,
-                                                    stream.request.get_c_qos_profile())
-            stream.pointer = stream.handle.pointer
-            try:        # DDS's sample-lost status: what never reached this reader
-                stream.lost_event = _rclpy.EventHandle(
-                    stream.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
-            except Exception:                   # an rmw without the event
-                stream.lost_event = None
+            open_raw_subscription(self, stream)
         else:
             stream.subscription = self.create_subscription(
                 stream.msg_class, stream.name, self._make_callback(stream), stream.request,
@@ -508,13 +312,8 @@ class Recorder(Node):
                     infos = []
             if not infos:
                 continue
-            type_name = schema_mod.normalize_type_name(infos[0].topic_type)
-            request = adapt_request([(offered_profile(i.qos_profile).reliability,
-                                      offered_profile(i.qos_profile).durability)
-                                     for i in infos])
             try:
-                stream = _Stream(name, type_name, _message_class(type_name),
-                                 _request_qos(request[0], request[1], None), None)
+                stream = discovered_stream(name, infos)
                 self._subscribe(stream)
             except (RecorderError, schema_mod.SchemaError) as error:
                 self.get_logger().error('cannot record %s: %s' % (name, error))
@@ -526,7 +325,7 @@ class Recorder(Node):
             if self._capture_thread is not None:
                 self._capture_generation += 1
                 self._wake.trigger_guard_condition()
-            self.get_logger().info('recording %s (%s) too' % (name, type_name))
+            self.get_logger().info('recording %s (%s) too' % (name, stream.type))
 
     # ----------------------------------------------------------------- threads
     def _capture_loop(self):
@@ -557,13 +356,7 @@ class Recorder(Node):
                             stream = by_pointer.get(pointer)
                             if stream is None:
                                 continue
-                            take = stream.handle.take_message
-                            msg_class = stream.msg_class
-                            for _ in range(10000):
-                                taken = take(msg_class, True)
-                                if taken is None:
-                                    break
-                                self._enqueue(stream, taken[0], taken[1])
+                            take_available(stream, self._enqueue)
                         if time.monotonic() >= next_lost_poll:
                             self._poll_lost(streams)
                             next_lost_poll = time.monotonic() + _LOST_POLL
@@ -676,37 +469,17 @@ class Recorder(Node):
             self._fail('closing %s failed: %r' % (self.bag_dir, error))
             return None
         self.final_metadata = metadata
-        counts = {t.name: t.message_count for t in metadata.topics}
-        lost = self.topic_lost_counts()
-        self.get_logger().info(
-            'closed %s: %d messages, %d topics, %.3f s, %s%s%s' % (
-                self.bag_dir, metadata.message_count, len(counts),
-                metadata.duration_ns * 1e-9, _size(metadata.bag_size),
-                (', %d dropped (queue full)' % self._dropped) if self._dropped else '',
-                (', %d lost in the middleware' % self._lost) if self._lost else ''))
-        for name in sorted(counts):
-            self.get_logger().info('  %-28s %d%s' % (name, counts[name], (
-                '  (%d lost)' % lost[name]) if name in lost else ''))
-        if self._lost:
-            self.get_logger().warning(
-                'the bag lacks %d message(s) the middleware lost (%s)' % (
-                    self._lost, ', '.join('%s %d' % item for item in sorted(lost.items()))))
+        lines, warning = close_summary(self.bag_dir, metadata, self.topic_lost_counts(),
+                                       self._dropped, self._lost)
+        for line in lines:
+            self.get_logger().info(line)
+        if warning:
+            self.get_logger().warning(warning)
         return metadata
 
     def _teardown_streams(self):
         for stream in self._streams:
-            if stream.lost_event is not None:
-                with contextlib.suppress(Exception):
-                    stream.lost_event.destroy_when_not_in_use()
-                stream.lost_event = None
-            if stream.handle is not None:
-                with contextlib.suppress(Exception):
-                    stream.handle.destroy_when_not_in_use()
-                stream.handle = None
-            if stream.subscription is not None:
-                with contextlib.suppress(Exception):
-                    self.destroy_subscription(stream.subscription)
-                stream.subscription = None
+            teardown_stream(self, stream)
         if self._wake is not None and (self._capture_thread is None
                                        or not self._capture_thread.is_alive()):
             with contextlib.suppress(Exception):
@@ -723,30 +496,6 @@ class Recorder(Node):
         if self._bag is not None:
             self.close()
         return super().destroy_node()
-
-
-def lower_priority(nice):
-    """Raise the niceness of every thread of this process to at least `nice` (Linux: the
-    niceness is per thread, so a process-wide nice() would miss the DDS and recorder
-    threads already running). Returns the number of threads changed."""
-    try:
-        threads = [int(tid) for tid in os.listdir('/proc/self/task')]
-    except OSError:                      # not Linux
-        return 0
-    changed = 0
-    for tid in threads:
-        try:
-            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
-                os.setpriority(os.PRIO_PROCESS, tid, nice)
-                changed += 1
-        except OSError:                  # the thread has ended meanwhile
-            pass
-    return changed
-
-
-def _size(size):
-    from ompr_experiments.core.bag_info import format_file_size
-    return format_file_size(size)
 
 
 def main(args=None):
