@@ -148,8 +148,23 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
     plant = ServoPlant(model, options)
     state = plant.reset(joints.position[0])
     steps = run_steps(float(joints.time[-1] - joints.time[0]), settle_time, period)
+    states, outputs, rho, wall = _loop(controller, plant, state, steps, full, command_delay,
+                                       progress)
+    run = {'path': path, 'strategy': strategy, 'mode': 'batch', 'seed': int(seed),
+           'control_rate': float(control_rate), 'robot_file': model.source,
+           'gains_file': config.source, 'wall_time_s': wall,
+           'sim_time_s': steps * period}
+    data, extras = _results(states, outputs, rho, steps, period, run, task, joints, full)
+    if full:
+        extras.update({'estimator': config.estimator, 'plan': planned, 'model': model,
+                       'config': config, 'wall_time_s': wall, 'period_ns': period_ns})
+    return data, extras
 
-    k_all = np.arange(steps + 1)
+
+def _loop(controller, plant, state, steps, full, command_delay, progress):
+    """The steps 0..steps of the batch loop: (states (steps + 1, recorded) of the plant's
+    state images, outputs (steps, _OUTPUT_SIZE) of the controller's output images,
+    curvature radii (steps,), wall time s)."""
     # One row copy per step each way: the state's flat array (plant STATE_IMAGE, the
     # recorded fields first) and the controller's output image (OUTPUT_IMAGE), split into
     # the recorded arrays after the loop.
@@ -206,6 +221,13 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
             progress(k / steps)
             next_report += 0.1
     wall = _time.monotonic() - started
+    return states, outputs, rho, wall
+
+
+def _results(states, outputs, rho, steps, period, run, task, joints, full):
+    """(RunData, extras) of the loop's arrays; extras (full) without what the caller adds
+    (estimator, plan, model, config, wall time, period)."""
+    k_all = np.arange(steps + 1)
 
     def state_column(name):
         return states[:, _STATE_START[name]:_STATE_STOP[name]].copy()
@@ -222,10 +244,6 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
         errors = [output_column(name) for name in ('error_frenet', 'tracking_error_world',
                                                    'leg_tracking_error', 'compensation_world')]
     t = k_all * period
-    run = {'path': path, 'strategy': strategy, 'mode': 'batch', 'seed': int(seed),
-           'control_rate': float(control_rate), 'robot_file': model.source,
-           'gains_file': config.source, 'wall_time_s': wall,
-           'sim_time_s': steps * period}
     data = RunData(run=run, task=task, joints=joints, time=t, position=position,
                    velocity=velocity, effort=effort, tool_time=t.copy(),
                    tool_position=tool_position, tool_velocity=tool_velocity,
@@ -240,7 +258,5 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
                   'tool_angular_velocity': tool_angular_velocity,
                   'error_frenet': errors[0], 'tracking_error_world': errors[1],
                   'leg_tracking_error': errors[2], 'compensation_world': errors[3],
-                  'curvature_radius': rho, 'estimator': config.estimator, 'plan': planned,
-                  'model': model, 'config': config, 'wall_time_s': wall,
-                  'period_ns': period_ns}
+                  'curvature_radius': rho}
     return data, extras

@@ -171,7 +171,6 @@ def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', version
         names = list(AXIS_NAMES)
         quats = quaternions(extras['tool_rotation'])
         steps = data.position.shape[0] - 1
-        zeros5 = [0.0] * 5
         for k in range(steps + 1):
             stamp = k * period_ns
             log = start + stamp
@@ -183,35 +182,53 @@ def write_bag(data, extras, bag_dir, *, run_id=None, parameters_yaml='', version
             if scene is not None and scene.due(stamp):
                 draw_scene(scene, bag, write, data, k, stamp, log, steps)
             world = _header(stamp, 'world')
-            p = data.tool_position[k]
-            q = quats[k]
-            write('/ompr/tool_pose', {'header': world, 'pose': {
-                'position': {'x': float(p[0]), 'y': float(p[1]), 'z': float(p[2])},
-                'orientation': {'x': float(q[0]), 'y': float(q[1]), 'z': float(q[2]),
-                                'w': float(q[3])}}}, log)
-            v = data.tool_velocity[k]
-            w = extras['tool_angular_velocity'][k]
-            write('/ompr/tool_twist', {'header': world, 'twist': {
-                'linear': {'x': float(v[0]), 'y': float(v[1]), 'z': float(v[2])},
-                'angular': {'x': float(w[0]), 'y': float(w[1]), 'z': float(w[2])}}}, log)
+            write('/ompr/tool_pose', tool_pose(world, data.tool_position[k], quats[k]), log)
+            write('/ompr/tool_twist', tool_twist(world, data.tool_velocity[k],
+                                                 extras['tool_angular_velocity'][k]), log)
             if k == steps:
                 break
-            write('/ompr/servo_command', {
-                'header': header, 'step_index': k, 'mode': 0,
-                'position_reference': data.position_reference[k].tolist(),
-                'compensation': data.compensation[k].tolist(),
-                'velocity_feedforward': data.velocity_feedforward[k].tolist(),
-                'torque_feedforward': data.torque_feedforward[k].tolist() or zeros5}, log)
-            write('/ompr/contour_error', {
-                'header': world, 'step_index': k, 'estimator': extras['estimator'],
-                'error_frenet': extras['error_frenet'][k].tolist(),
-                'error_world': data.error_world[k].tolist(),
-                'magnitude': float(data.error_magnitude[k]),
-                'tracking_error_world': extras['tracking_error_world'][k].tolist(),
-                'leg_tracking_error': extras['leg_tracking_error'][k].tolist(),
-                'compensation_world': extras['compensation_world'][k].tolist(),
-                'curvature_radius': float(extras['curvature_radius'][k])}, log)
+            write('/ompr/servo_command', servo_command(data, k, header), log)
+            write('/ompr/contour_error', contour_error(data, extras, k, world), log)
     return bag.close()
+
+
+def tool_pose(header, position, quaternion):
+    """geometry_msgs/PoseStamped fields: the tool point (m) and orientation (x, y, z, w)."""
+    p, q = position, quaternion
+    return {'header': header, 'pose': {
+        'position': {'x': float(p[0]), 'y': float(p[1]), 'z': float(p[2])},
+        'orientation': {'x': float(q[0]), 'y': float(q[1]), 'z': float(q[2]),
+                        'w': float(q[3])}}}
+
+
+def tool_twist(header, velocity, angular_velocity):
+    """geometry_msgs/TwistStamped fields: the tool velocity (m/s) and angular velocity
+    (rad/s), world frame."""
+    v, w = velocity, angular_velocity
+    return {'header': header, 'twist': {
+        'linear': {'x': float(v[0]), 'y': float(v[1]), 'z': float(v[2])},
+        'angular': {'x': float(w[0]), 'y': float(w[1]), 'z': float(w[2])}}}
+
+
+def servo_command(data, k, header):
+    """ompr_msgs/ServoCommand fields of step k of the run (RunData `data`)."""
+    return {'header': header, 'step_index': k, 'mode': 0,
+            'position_reference': data.position_reference[k].tolist(),
+            'compensation': data.compensation[k].tolist(),
+            'velocity_feedforward': data.velocity_feedforward[k].tolist(),
+            'torque_feedforward': data.torque_feedforward[k].tolist() or [0.0] * 5}
+
+
+def contour_error(data, extras, k, header):
+    """ompr_msgs/ContourError fields of step k (RunData `data`, simulate's `extras`)."""
+    return {'header': header, 'step_index': k, 'estimator': extras['estimator'],
+            'error_frenet': extras['error_frenet'][k].tolist(),
+            'error_world': data.error_world[k].tolist(),
+            'magnitude': float(data.error_magnitude[k]),
+            'tracking_error_world': extras['tracking_error_world'][k].tolist(),
+            'leg_tracking_error': extras['leg_tracking_error'][k].tolist(),
+            'compensation_world': extras['compensation_world'][k].tolist(),
+            'curvature_radius': float(extras['curvature_radius'][k])}
 
 
 def draw_scene(scene, bag, write, data, k, stamp, log, steps):

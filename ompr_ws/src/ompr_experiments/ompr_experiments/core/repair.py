@@ -272,23 +272,8 @@ def scan_mcap(path, on_schema, on_channel, on_messages):
                     on_messages([_message(body)])
                     result.messages += 1
                 elif opcode == OP_CHUNK:
-                    compression, records = _parse_chunk(body)
-                    schemas, channels, messages = [], [], []
-                    for inner_opcode, inner in _iter_records(records):
-                        if inner_opcode == OP_SCHEMA:
-                            schemas.append(Schema.read(ReadDataStream(io.BytesIO(inner))))
-                        elif inner_opcode == OP_CHANNEL:
-                            channels.append(Channel.read(ReadDataStream(io.BytesIO(inner))))
-                        elif inner_opcode == OP_MESSAGE:
-                            messages.append(_message(inner))
-                    for schema in schemas:
-                        on_schema(schema)
-                    for channel in channels:
-                        on_channel(channel)
-                    if messages:
-                        on_messages(messages)
+                    result.messages += _scan_chunk(body, on_schema, on_channel, on_messages)
                     result.chunks_ok += 1
-                    result.messages += len(messages)
                 elif opcode == OP_METADATA:
                     result.metadata_records.append(Metadata.read(ReadDataStream(io.BytesIO(body))))
                 elif opcode == OP_DATA_END:
@@ -311,6 +296,27 @@ def scan_mcap(path, on_schema, on_channel, on_messages):
         result.good_until = offset
         result.lost_bytes = 0 if result.complete else result.file_size - offset
     return result
+
+
+def _scan_chunk(body, on_schema, on_channel, on_messages):
+    """Pass a chunk's schemas, channels and then its messages (one list) to the callbacks
+    once the whole chunk parsed; returns its message count."""
+    compression, records = _parse_chunk(body)
+    schemas, channels, messages = [], [], []
+    for inner_opcode, inner in _iter_records(records):
+        if inner_opcode == OP_SCHEMA:
+            schemas.append(Schema.read(ReadDataStream(io.BytesIO(inner))))
+        elif inner_opcode == OP_CHANNEL:
+            channels.append(Channel.read(ReadDataStream(io.BytesIO(inner))))
+        elif inner_opcode == OP_MESSAGE:
+            messages.append(_message(inner))
+    for schema in schemas:
+        on_schema(schema)
+    for channel in channels:
+        on_channel(channel)
+    if messages:
+        on_messages(messages)
+    return len(messages)
 
 
 def _message(body):
@@ -359,11 +365,9 @@ def _backup_name(path):
     return candidate
 
 
-def repair_bag(bag_dir, *, backup=True, force=False, chunk_size=None):
-    """Repair the bag directory `bag_dir` in place; returns a RepairReport."""
-    bag_dir = os.path.abspath(os.fspath(bag_dir))
-    if not os.path.isdir(bag_dir):
-        raise RepairError('bag directory %s does not exist' % bag_dir)
+def _read_old_metadata(bag_dir):
+    """(BagMetadata or None, the first error reading one, True if it is the final
+    metadata.yaml): the final one, else the snapshot."""
     metadata_path = os.path.join(bag_dir, bm.METADATA_FILENAME)
     snapshot_path = os.path.join(bag_dir, bm.SNAPSHOT_FILENAME)
     old_metadata, old_error, final = None, '', False
@@ -379,76 +383,97 @@ def repair_bag(bag_dir, *, backup=True, force=False, chunk_size=None):
             old_error = old_error or str(error)
     if old_metadata is None and not old_error:
         old_error = 'no metadata.yaml'
-    mcap_path = _find_mcap(bag_dir, old_metadata)
-    mcap_name = os.path.basename(mcap_path)
+    return old_metadata, old_error, final
 
-    if not force and final and mcap_is_complete(mcap_path):
-        return RepairReport(bag_dir=bag_dir, mcap_file=mcap_name, action='nothing_to_do',
-                            scan=ScanResult(path=mcap_path, complete=True,
-                                            stop_reason='complete'),
-                            snapshot_message_count=old_metadata.message_count,
-                            metadata=old_metadata)
 
-    custom = dict(old_metadata.custom_data or {}) if old_metadata else {}
-    ros_distro = (old_metadata.ros_distro if old_metadata else '') or bm.ROS_DISTRO
-    tmp_dir = os.path.join(bag_dir, '.repair-%d' % os.getpid())
-    if os.path.exists(tmp_dir):
-        shutil.rmtree(tmp_dir)
-    options = {} if chunk_size is None else {'chunk_size': chunk_size}
-    writer = BagWriter(tmp_dir, file_name=mcap_name, custom_data=custom, ros_distro=ros_distro,
-                       **options)
-    schemas, channels, registered = {}, {}, set()
+class _Copier:
+    """The scan's callbacks: copies the verified records of a damaged MCAP file into a
+    new bag (`writer`), registering each topic before its first message."""
 
-    def register(channel_id):
-        channel = channels[channel_id]
-        schema = schemas.get(channel.schema_id)
+    def __init__(self, writer, old_metadata):
+        self.writer = writer
+        self.old_metadata = old_metadata
+        self.schemas, self.channels, self.registered = {}, {}, set()
+
+    def on_schema(self, schema):
+        return self.schemas.setdefault(schema.id, schema)
+
+    def on_channel(self, channel):
+        return self.channels.setdefault(channel.id, channel)
+
+    def register(self, channel_id):
+        channel = self.channels[channel_id]
+        schema = self.schemas.get(channel.schema_id)
         if schema is None:
             raise _Corrupt('channel %d (%s) has no schema' % (channel_id, channel.topic))
         try:
             qos = bm.qos_profiles_from_yaml(channel.metadata.get('offered_qos_profiles', ''))
         except bm.MetadataError:
             qos = []
-            if old_metadata is not None:
+            if self.old_metadata is not None:
                 try:
-                    qos = old_metadata.topic(channel.topic).offered_qos_profiles
+                    qos = self.old_metadata.topic(channel.topic).offered_qos_profiles
                 except KeyError:
                     pass
-        writer.add_topic(channel.topic, schema.name, qos,
-                         channel.metadata.get('topic_type_hash', ''),
-                         serialization_format=channel.message_encoding,
-                         schema_text=schema.data.decode('utf-8'),
-                         schema_encoding=schema.encoding)
-        registered.add(channel_id)
+        self.writer.add_topic(channel.topic, schema.name, qos,
+                              channel.metadata.get('topic_type_hash', ''),
+                              serialization_format=channel.message_encoding,
+                              schema_text=schema.data.decode('utf-8'),
+                              schema_encoding=schema.encoding)
+        self.registered.add(channel_id)
 
-    def on_messages(messages):
+    def on_messages(self, messages):
+        channels = self.channels
         # validate the whole chunk first: it is kept entirely or not at all
         for channel_id in {m[0] for m in messages}:
             if channel_id not in channels:
                 raise _Corrupt('message of unknown channel %d' % channel_id)
-            if channels[channel_id].schema_id not in schemas:
+            if channels[channel_id].schema_id not in self.schemas:
                 raise _Corrupt('channel %d (%s) has no schema'
                                % (channel_id, channels[channel_id].topic))
-        for channel_id in {m[0] for m in messages} - registered:
-            register(channel_id)
+        for channel_id in {m[0] for m in messages} - self.registered:
+            self.register(channel_id)
         for channel_id, sequence, log_time, publish_time, data in messages:
-            writer.write(channels[channel_id].topic, data, log_time, publish_time, sequence)
+            self.writer.write(channels[channel_id].topic, data, log_time, publish_time,
+                              sequence)
 
+    def register_silent_channels(self):
+        """Channels that never had a message (rosbag2 lists such topics too)."""
+        for channel_id in sorted(self.channels):
+            if channel_id not in self.registered and \
+                    self.channels[channel_id].schema_id in self.schemas:
+                self.register(channel_id)
+
+
+def _adopt_stored_metadata(writer, scan):
+    """Without a metadata.yaml: the custom data and distribution of the rosbag2 metadata
+    record the MCAP file holds, if any."""
+    for record in scan.metadata_records:
+        if record.name == 'rosbag2' and record.metadata.get('serialized_metadata'):
+            try:
+                stored = bm.BagMetadata.from_serialized(record.metadata['serialized_metadata'])
+                writer.update_custom_data(stored.custom_data or {})
+                writer.ros_distro = stored.ros_distro or writer.ros_distro
+            except bm.MetadataError:
+                pass
+
+
+def _copy_recoverable(mcap_path, tmp_dir, mcap_name, old_metadata, chunk_size):
+    """Scan `mcap_path` and write what it holds intact into a new bag in `tmp_dir`;
+    returns (ScanResult, {topic: messages recovered}, BagMetadata of the new bag)."""
+    custom = dict(old_metadata.custom_data or {}) if old_metadata else {}
+    ros_distro = (old_metadata.ros_distro if old_metadata else '') or bm.ROS_DISTRO
+    if os.path.exists(tmp_dir):
+        shutil.rmtree(tmp_dir)
+    options = {} if chunk_size is None else {'chunk_size': chunk_size}
+    writer = BagWriter(tmp_dir, file_name=mcap_name, custom_data=custom, ros_distro=ros_distro,
+                       **options)
+    copier = _Copier(writer, old_metadata)
     try:
-        scan = scan_mcap(mcap_path, lambda s: schemas.setdefault(s.id, s),
-                         lambda c: channels.setdefault(c.id, c), on_messages)
-        for channel_id in sorted(channels):       # channels that never had a message
-            if channel_id not in registered and channels[channel_id].schema_id in schemas:
-                register(channel_id)
+        scan = scan_mcap(mcap_path, copier.on_schema, copier.on_channel, copier.on_messages)
+        copier.register_silent_channels()
         if old_metadata is None:
-            for record in scan.metadata_records:
-                if record.name == 'rosbag2' and record.metadata.get('serialized_metadata'):
-                    try:
-                        stored = bm.BagMetadata.from_serialized(
-                            record.metadata['serialized_metadata'])
-                        writer.update_custom_data(stored.custom_data or {})
-                        writer.ros_distro = stored.ros_distro or writer.ros_distro
-                    except bm.MetadataError:
-                        pass
+            _adopt_stored_metadata(writer, scan)
         recovered = writer.topic_counts()
         note = 'recovered %d messages in %d chunks' % (sum(recovered.values()), scan.chunks_ok)
         if not scan.complete:
@@ -459,7 +484,13 @@ def repair_bag(bag_dir, *, backup=True, force=False, chunk_size=None):
         writer.abort()
         shutil.rmtree(tmp_dir, ignore_errors=True)
         raise
+    return scan, recovered, metadata
 
+
+def _swap_in(bag_dir, tmp_dir, mcap_path, backup):
+    """Replace the bag's files by the repaired ones of `tmp_dir`; returns the backups."""
+    metadata_path = os.path.join(bag_dir, bm.METADATA_FILENAME)
+    snapshot_path = os.path.join(bag_dir, bm.SNAPSHOT_FILENAME)
     backups = []
     # the old metadata.yaml goes first and the new one comes last: in between the
     # directory holds no metadata.yaml, so a reader never takes a half-made bag
@@ -471,11 +502,34 @@ def repair_bag(bag_dir, *, backup=True, force=False, chunk_size=None):
                 backups.append(target)
             elif old != mcap_path:
                 os.remove(old)
-    os.replace(os.path.join(tmp_dir, mcap_name), mcap_path)
+    os.replace(os.path.join(tmp_dir, os.path.basename(mcap_path)), mcap_path)
     bm.sync_directory(bag_dir)
     os.replace(os.path.join(tmp_dir, bm.METADATA_FILENAME), metadata_path)
     bm.sync_directory(bag_dir)
     shutil.rmtree(tmp_dir, ignore_errors=True)
+    return backups
+
+
+def repair_bag(bag_dir, *, backup=True, force=False, chunk_size=None):
+    """Repair the bag directory `bag_dir` in place; returns a RepairReport."""
+    bag_dir = os.path.abspath(os.fspath(bag_dir))
+    if not os.path.isdir(bag_dir):
+        raise RepairError('bag directory %s does not exist' % bag_dir)
+    old_metadata, old_error, final = _read_old_metadata(bag_dir)
+    mcap_path = _find_mcap(bag_dir, old_metadata)
+    mcap_name = os.path.basename(mcap_path)
+
+    if not force and final and mcap_is_complete(mcap_path):
+        return RepairReport(bag_dir=bag_dir, mcap_file=mcap_name, action='nothing_to_do',
+                            scan=ScanResult(path=mcap_path, complete=True,
+                                            stop_reason='complete'),
+                            snapshot_message_count=old_metadata.message_count,
+                            metadata=old_metadata)
+
+    tmp_dir = os.path.join(bag_dir, '.repair-%d' % os.getpid())
+    scan, recovered, metadata = _copy_recoverable(mcap_path, tmp_dir, mcap_name, old_metadata,
+                                                  chunk_size)
+    backups = _swap_in(bag_dir, tmp_dir, mcap_path, backup)
     metadata.bag_size = directory_size(bag_dir)
     return RepairReport(bag_dir=bag_dir, mcap_file=mcap_name, action='repaired', scan=scan,
                         recovered=recovered,
