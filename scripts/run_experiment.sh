@@ -164,14 +164,27 @@ declare -A PID=() RC=() NODE_OF=()
 WAIT_N=0; (( BASH_VERSINFO[0] > 5 || (BASH_VERSINFO[0] == 5 && BASH_VERSINFO[1] >= 1) )) && WAIT_N=1
 GRACE=10          # s a running node gets to stop after SIGINT (the recorder closes the bag)
 GRACE_STARTING=2  # s for the nodes while the plant has not started (nothing to drain)
-STOPPING=0 ESCALATE=0 SIGNAL_RC="" TICKER=""
+STOPPING=0 ESCALATE=0 SIGNAL_RC="" TICKER="" STARTING=""
 
 start_node() {
   local name="$1"
+  STARTING=$name
   setsid ros2 run "${PACKAGE[$name]}" "$name" --ros-args "${PARAM_FILES[@]}" \
     >"$LOG_DIR/$name.log" 2>&1 &
   PID[$name]=$!
   NODE_OF[$!]=$name
+  STARTING=""
+}
+
+adopt_starting() {  # adopt_starting <$!>: a signal whose trap ran between a node's fork
+  # and `PID[...]=$!` in start_node would leave that node unknown, and running on after
+  # the script: the trap's $! is its PID
+  local pid="${1:-}"
+  if [[ -n "$STARTING" && -z "${PID[$STARTING]:-}" && -n "$pid" && -z "${NODE_OF[$pid]:-}" ]]
+  then
+    PID[$STARTING]=$pid
+    NODE_OF[$pid]=$STARTING
+  fi
 }
 
 alive() { [[ -n "${PID[$1]:-}" ]] && kill -0 "${PID[$1]}" 2>/dev/null; }
@@ -230,6 +243,7 @@ bag_written() { [[ -f "$BAG_DIR/metadata.yaml" ]] || compgen -G "$BAG_DIR/*.mcap
 
 exec {STDERR}>&2     # the script's stderr (a trap may run inside a `2>/dev/null` wait)
 on_signal() {  # on_signal <INT|TERM> <exit status>
+  adopt_starting "$!"
   exec 2>&"$STDERR"
   if [[ $STOPPING == 1 ]]; then          # a signal while stopping: no more grace
     ESCALATE=1; SIGNAL_RC=$2; return
