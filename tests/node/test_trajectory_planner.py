@@ -17,10 +17,12 @@ from nav_msgs.msg import Path as PathMsg
 from ompr_msgs.msg import TaskReference
 from support import installed_executable, read_until
 
-from ompr_contour_ctrl.conversions import path_positions, samples_from_task_reference
+from ompr_contour_ctrl.conversions import path_positions
 from ompr_contour_ctrl.core.frenet import archimedean_length
 from ompr_contour_ctrl.core.trajectories import PathParameterError, path_from_parameters
-from ompr_contour_ctrl.nodes.trajectory_planner import LATCHED_QOS, TrajectoryPlanner
+from ompr_contour_ctrl.nodes.trajectory_planner import TrajectoryPlanner
+from ompr_kinematics.conversions import msg_to_task_samples
+from ompr_kinematics.ros_common import LATCHED
 
 SPIRAL_LENGTH = float(archimedean_length(0.04 / math.pi, 5 * math.pi))
 
@@ -35,9 +37,9 @@ def _receive(context, spin_until, overrides, timeout=30.0):
     listener = Node('planner_listener', context=context)
     got = {}
     listener.create_subscription(TaskReference, '/ompr/task_reference',
-                                 lambda m: got.setdefault('reference', m), LATCHED_QOS)
+                                 lambda m: got.setdefault('reference', m), LATCHED)
     listener.create_subscription(PathMsg, '/ompr/path',
-                                 lambda m: got.setdefault('path', m), LATCHED_QOS)
+                                 lambda m: got.setdefault('path', m), LATCHED)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(planner)
     executor.add_node(listener)
@@ -68,7 +70,7 @@ def test_paper_presets(ros_context, spin_until, preset, duration, count, length)
     assert ref.duration == pytest.approx(duration, abs=1e-12)
     assert ref.time[-1] == pytest.approx(duration, abs=1e-12)
     assert len(ref.position) == 3 * count and len(ref.curvature_radius) == count
-    samples = samples_from_task_reference(ref)
+    samples = msg_to_task_samples(ref)
     assert _length(samples.position) == pytest.approx(length, rel=2e-5)
     parameters = yaml.safe_load(ref.path_parameters_yaml)
     assert parameters['length'] == pytest.approx(length, rel=1e-12)
@@ -84,7 +86,7 @@ def test_paper_presets(ros_context, spin_until, preset, duration, count, length)
     qos = publishers[0].qos_profile
     assert qos.durability == QoSDurabilityPolicy.TRANSIENT_LOCAL
     assert qos.reliability == QoSReliabilityPolicy.RELIABLE
-    assert LATCHED_QOS.depth == 1          # (the depth is not part of the discovery data)
+    assert LATCHED.depth == 1          # (the depth is not part of the discovery data)
 
 
 @pytest.mark.parametrize('preset', ['raster', 'concentric', 'archimedean'])
@@ -92,7 +94,7 @@ def test_tool_path_presets(ros_context, spin_until, preset):
     planner, ref, path, _ = _receive(ros_context, spin_until,
                                      _parameters(path=preset, pitch=0.05))
     plan = planner.plan
-    samples = samples_from_task_reference(ref)
+    samples = msg_to_task_samples(ref)
     assert ref.sample_count == samples.sample_count == len(path.poses)
     # default duration: length at 35 mm/s rounded up to whole 20 ms samples
     expected = math.ceil(plan.path.length / 0.035 / 0.02 - 1e-9) * 0.02
@@ -108,7 +110,7 @@ def test_overrides_and_smooth_time_scaling(ros_context, spin_until):
     planner, ref, _, _ = _receive(ros_context, spin_until, _parameters(
         path='arc', duration=10.0, sample_period=0.01, time_scaling='smooth', ramp_time=1.0,
         **{'arc.radius': 0.1}))
-    samples = samples_from_task_reference(ref)
+    samples = msg_to_task_samples(ref)
     assert ref.sample_count == 1001 and ref.duration == pytest.approx(10.0)
     np.testing.assert_allclose(samples.curvature_radius, 0.1, rtol=1e-12)
     assert np.linalg.norm(samples.velocity[0]) == 0.0

@@ -52,6 +52,34 @@ def test_task_round_trip():
     assert msg.position[0] != 99.0
 
 
+@pytest.mark.parametrize('start', [0.0, 3.25])
+def test_task_round_trip_duration_and_start(start):
+    """samples -> msg -> samples is exact; duration is time[-1] - time[0], also when the
+    reference does not start at t = 0 (the planner's, which does, gives time[-1])."""
+    task = arc_task(26)
+    task.time = task.time + start
+    msg = task_samples_to_msg(task)
+    assert msg.time[0] == start and msg.time[-1] == pytest.approx(start + 0.5, abs=1e-12)
+    assert msg.duration == pytest.approx(0.5, abs=1e-12)            # not time[-1]
+    back = msg_to_task_samples(task_samples_to_msg(msg_to_task_samples(msg)))
+    for name in ('time', 'position', 'velocity', 'acceleration', 'tangent', 'normal',
+                 'binormal', 'curvature_radius', 'surface_normal'):
+        np.testing.assert_array_equal(getattr(back, name), getattr(task, name))
+    assert back.duration == msg.duration and back.sample_period == msg.sample_period
+    assert (back.path_name, back.path_parameters) == ('arc', yaml_to_path_parameters(
+        path_parameters_to_yaml(task.path_parameters)))
+
+
+def test_path_parameters_yaml_is_sorted():
+    """One text for one set of parameters, whatever order the dict was built in."""
+    forward = {'type': 'arc', 'geometry': {'radius': 0.2, 'center_x': 0.0}, 'duration': 20.0}
+    backward = {'duration': 20.0, 'geometry': {'center_x': 0.0, 'radius': 0.2}, 'type': 'arc'}
+    text = path_parameters_to_yaml(forward)
+    assert text == path_parameters_to_yaml(backward)
+    assert text.splitlines()[0] == 'duration: 20.0'
+    assert yaml_to_path_parameters(text) == forward
+
+
 def test_joint_round_trip():
     task = arc_task()
     joints = OmprRobot().inverse_solution(task)

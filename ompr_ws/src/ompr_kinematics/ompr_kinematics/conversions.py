@@ -1,6 +1,12 @@
 """ompr_msgs <-> core data (TaskSamples, JointSamples). The only module outside nodes/ that
-imports message packages. Arrays travel flat and sample-major (see ompr_msgs/msg/*.msg);
-the copies go through array.array / numpy buffers, with no per-sample Python loop.
+imports message packages, and the one converter of each message type: the planner
+publishes, the solver, controller, viewer and bag readers read, through these functions.
+Arrays travel flat and sample-major ([3 k + j] is component j of sample k; see
+ompr_msgs/msg/*.msg); the copies go through array.array / numpy buffers, with no
+per-sample Python loop.
+
+TaskReference: duration = time[-1] - time[0] (TaskSamples.duration), path_parameters_yaml
+the sorted-key YAML of core.samples.path_parameters_yaml (as batch bags write it).
 
 API (stable):
     task_samples_to_msg(task, stamp=None, frame_id='world') -> ompr_msgs/TaskReference
@@ -18,7 +24,7 @@ import yaml
 
 from ompr_msgs.msg import JointReference, TaskReference
 
-from .core.samples import AXIS_NAMES, JointSamples, TaskSamples, plain_data
+from .core.samples import AXIS_NAMES, JointSamples, TaskSamples, path_parameters_yaml
 
 __all__ = ['task_samples_to_msg', 'msg_to_task_samples', 'joint_samples_to_msg',
            'msg_to_joint_samples', 'path_parameters_to_yaml', 'yaml_to_path_parameters']
@@ -44,13 +50,12 @@ def _read(seq, name, shape):
     return values.reshape(shape).copy()
 
 
-def path_parameters_to_yaml(params) -> str:
-    if not params:
-        return ''
-    return yaml.safe_dump(plain_data(params), sort_keys=True, default_flow_style=None)
+path_parameters_to_yaml = path_parameters_yaml
 
 
 def yaml_to_path_parameters(text) -> dict:
+    """The path_parameters dict of a TaskReference's path_parameters_yaml ({} for '');
+    ValueError when the YAML is not a mapping."""
     if not text or not text.strip():
         return {}
     data = yaml.safe_load(text)
@@ -69,6 +74,22 @@ def _header(msg, stamp, frame_id):
 
 
 def task_samples_to_msg(task: TaskSamples, stamp=None, frame_id='world') -> TaskReference:
+    """ompr_msgs/TaskReference of a TaskSamples.
+
+    Parameters
+    ----------
+    task : TaskSamples
+        The reference (world frame, SI units).
+    stamp : builtin_interfaces/Time, optional
+        header.stamp (default zero: sim time, the reference exists before the run).
+    frame_id : str
+        header.frame_id.
+
+    Returns
+    -------
+    TaskReference
+        With duration = time[-1] - time[0] s and the path parameters as sorted YAML.
+    """
     msg = TaskReference()
     _header(msg, stamp, frame_id)
     n = task.sample_count
@@ -76,7 +97,7 @@ def task_samples_to_msg(task: TaskSamples, stamp=None, frame_id='world') -> Task
     msg.path_parameters_yaml = path_parameters_to_yaml(task.path_parameters)
     msg.sample_count = n
     msg.sample_period = float(task.sample_period)
-    msg.duration = float(task.time[-1] - task.time[0]) if n else 0.0
+    msg.duration = task.duration
     msg.time = _flat(task.time)
     for name in _TASK_VECTORS:
         setattr(msg, name, _flat(getattr(task, name)))
@@ -85,6 +106,8 @@ def task_samples_to_msg(task: TaskSamples, stamp=None, frame_id='world') -> Task
 
 
 def msg_to_task_samples(msg: TaskReference) -> TaskSamples:
+    """TaskSamples of a TaskReference (copies of its arrays). Raises ValueError when an
+    array's length does not match sample_count or sample_period the time stamps."""
     n = int(msg.sample_count)
     fields = {'time': _read(msg.time, 'time', (n,)),
               'curvature_radius': _read(msg.curvature_radius, 'curvature_radius', (n,))}

@@ -27,17 +27,16 @@ import sys
 from dataclasses import replace
 
 from rclpy.node import Node
-from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
-                       QoSReliabilityPolicy)
 
 from nav_msgs.msg import Path as PathMsg
 from ompr_msgs.msg import TaskReference
 
+from ompr_kinematics.conversions import task_samples_to_msg
 from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
                                              declare_table, unknown_parameters)
-from ompr_kinematics.ros_common import run_node
+from ompr_kinematics.ros_common import LATCHED, run_node
 
-from ompr_contour_ctrl.conversions import path_from_samples, task_reference_from_samples
+from ompr_contour_ctrl.conversions import path_from_samples
 from ompr_contour_ctrl.core.trajectories import (SURFACE_PARAMS, TIMING_PARAMS,
                                                  PathParameterError, automatic_duration,
                                                  build_path, plan, resolve_spec)
@@ -45,9 +44,6 @@ from ompr_contour_ctrl.core.trajectories import (SURFACE_PARAMS, TIMING_PARAMS,
 NODE_NAME = 'trajectory_planner'
 TASK_REFERENCE_TOPIC = '/ompr/task_reference'
 PATH_TOPIC = '/ompr/path'
-LATCHED_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=QoSReliabilityPolicy.RELIABLE,
-                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 
 
 BASE_PARAMETERS = ParameterTable(NODE_NAME, [
@@ -112,11 +108,11 @@ class TrajectoryPlanner(Node):
             self.destroy_node()
             raise
         self._reference_publisher = self.create_publisher(
-            TaskReference, TASK_REFERENCE_TOPIC, LATCHED_QOS)
-        self._path_publisher = self.create_publisher(PathMsg, PATH_TOPIC, LATCHED_QOS)
+            TaskReference, TASK_REFERENCE_TOPIC, LATCHED)
+        self._path_publisher = self.create_publisher(PathMsg, PATH_TOPIC, LATCHED)
         # stamp 0 (the default): sim time, the reference exists before the run (bags.md)
         samples = self.plan.samples
-        self.task_reference = task_reference_from_samples(samples)
+        self.task_reference = task_samples_to_msg(samples)
         self.path_message = path_from_samples(samples)
         self._reference_publisher.publish(self.task_reference)
         self._path_publisher.publish(self.path_message)

@@ -22,10 +22,9 @@ import os
 import time
 
 import numpy as np
-import yaml
 
 from ompr_kinematics.core.frames import quaternion_from_matrix
-from ompr_kinematics.core.samples import plain_data
+from ompr_kinematics.core.samples import path_parameters_yaml
 
 from .bag_writer import BagWriter
 from .marker_cdr import encode_marker_array
@@ -53,11 +52,9 @@ def task_reference(task, stamp_ns, frame_id='world'):
     """ompr_msgs/TaskReference fields of a TaskSamples (as ompr_kinematics.conversions)."""
     n = task.sample_count
     msg = {'header': _header(stamp_ns, frame_id), 'path_name': str(task.path_name or ''),
-           'path_parameters_yaml': yaml.safe_dump(plain_data(task.path_parameters), sort_keys=True,
-                                                  default_flow_style=None)
-           if task.path_parameters else '',
+           'path_parameters_yaml': path_parameters_yaml(task.path_parameters),
            'sample_count': n, 'sample_period': float(task.sample_period),
-           'duration': float(task.time[-1] - task.time[0]) if n else 0.0,
+           'duration': task.duration,
            'time': _flat(task.time), 'curvature_radius': _flat(task.curvature_radius)}
     for name in _TASK_VECTORS:
         msg[name] = _flat(getattr(task, name))

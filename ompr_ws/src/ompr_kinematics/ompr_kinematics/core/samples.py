@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+import yaml
 
 AXIS_NAMES = ('ups1', 'ups2', 'ups3', 'head_psi', 'head_phi')
 """Order of the five axes everywhere: three UPS legs (m), then the two heads (rad)."""
@@ -44,6 +45,11 @@ class TaskSamples:
     @property
     def sample_period(self) -> float:
         return float(self.time[1] - self.time[0]) if self.sample_count > 1 else 0.0
+
+    @property
+    def duration(self) -> float:
+        """time[-1] - time[0], s (0 for no samples): TaskReference.duration."""
+        return float(self.time[-1] - self.time[0]) if self.sample_count else 0.0
 
 
 @dataclass
@@ -82,3 +88,12 @@ def plain_data(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def path_parameters_yaml(params) -> str:
+    """TaskReference.path_parameters_yaml of a path_parameters dict: YAML with sorted keys
+    (the same text for the same parameters, whatever order they were built in), '' for
+    none; yaml.safe_load gives back plain_data(params)."""
+    if not params:
+        return ''
+    return yaml.safe_dump(plain_data(params), sort_keys=True, default_flow_style=None)
