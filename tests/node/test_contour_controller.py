@@ -11,7 +11,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ompr_contour_ctrl.core.trajectories import build_trajectory, path_from_parameters
@@ -20,11 +20,8 @@ from ompr_kinematics.conversions import joint_samples_to_msg
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import AXIS_NAMES, load_robot
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
+from ompr_kinematics.ros_common import FAULT_QOS, LATCHED
 
-LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-FAULTS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
-                    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 STREAM = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 MODEL = load_robot()
 ROBOT = OmprRobot(MODEL)
@@ -48,7 +45,7 @@ class Graph:
                                       self.commands.append, STREAM)
         self.peer.create_subscription(ContourError, '/ompr/contour_error',
                                       self.errors.append, STREAM)
-        self.peer.create_subscription(Fault, '/ompr/fault', self.faults.append, FAULTS)
+        self.peer.create_subscription(Fault, '/ompr/fault', self.faults.append, FAULT_QOS)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.controller)
         self.executor.add_node(self.peer)

@@ -10,7 +10,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
@@ -18,11 +18,9 @@ from visualization_msgs.msg import MarkerArray
 from ompr_experiments.nodes.marker_publisher import PARAMETER_NAMES, MarkerPublisher
 from ompr_kinematics.conversions import task_samples_to_msg
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError
-from ompr_kinematics.ros_common import UnknownParameterError
+from ompr_kinematics.ros_common import LATCHED, UnknownParameterError
 from ompr_msgs.msg import ContourError, TaskReference
 
-LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 STREAM = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 PERIOD_NS = 1_000_000
 NS = 1_000_000_000

@@ -10,7 +10,7 @@ import pytest
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
 from support import installed_executable
@@ -20,10 +20,9 @@ from sensor_msgs.msg import JointState
 
 from ompr_experiments.core import bag_metadata as bm
 from ompr_experiments.core import repair
+from ompr_kinematics.ros_common import LATCHED
 
 STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 N = 2000
 
 

@@ -20,6 +20,7 @@ import yaml
 
 from ompr_experiments.cli import batch, prepare_run
 from ompr_experiments.cli.prepare_run import prepare, run_options
+from ompr_kinematics.core.samples import control_period_ns
 
 
 def _main(capsys, *args):
@@ -277,3 +278,28 @@ def test_batch_ctrl_c_exits_130_without_traceback_and_keeps_nothing(tmp_path):
     assert 'Traceback' not in err
     assert 'SIGINT while simulating' in err and 'nothing is kept' in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize('rate, period_ns', [(1000.0, 1_000_000), (2000, 500_000),
+                                             (500.0, 2_000_000), (20000.0, 50_000)])
+def test_control_period_of_a_rate(rate, period_ns):
+    assert control_period_ns(rate) == period_ns and period_ns * rate == 1e9
+
+
+@pytest.mark.parametrize('rate', [3000.0, 7.0, 0.0, -1000.0, float('nan')])
+def test_a_rate_without_a_whole_nanosecond_period_is_refused(rate):
+    with pytest.raises(ValueError, match='Hz'):
+        control_period_ns(rate)
+
+
+def test_prepare_run_and_the_controller_refuse_3000_hz(tmp_path, capsys, ros_context):
+    """The run script and the node say the same, from the one check (core.samples)."""
+    code, _, err = _main(capsys, '--path', 'arc', '--strategy', 'pid', '--out',
+                         tmp_path / 'run', '--rate', '3000')
+    assert code == 2 and '--rate 3000 Hz is not a whole number of nanoseconds' in err, err
+    assert not (tmp_path / 'run').exists()
+    from rclpy.parameter import Parameter
+    from ompr_contour_ctrl.nodes.contour_controller import ContourControllerNode
+    with pytest.raises(ValueError, match="parameter 'control_rate': 3000 Hz is not a whole"):
+        ContourControllerNode(context=ros_context, parameter_overrides=[
+            Parameter('control_rate', value=3000.0)])

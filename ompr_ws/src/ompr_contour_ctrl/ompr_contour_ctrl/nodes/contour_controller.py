@@ -33,6 +33,7 @@ from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_joint_reference,
                                                  check_joint_state, check_stamp)
 from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
+from ompr_kinematics.core.samples import control_period_ns
 from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM, check_parameters, run_node
 from ompr_kinematics.wire import STAMP_FIELDS, CdrError, JointStateReader, MessageImage
@@ -95,10 +96,10 @@ class ContourControllerNode(Node):
         self.config = load_controller_config(values['gains_file'] or None)
         self.config.strategy(strategy)
         rate = values['control_rate']
-        self.period_ns = int(round(1e9 / rate))
-        if abs(self.period_ns * rate - 1e9) > 1e-3:
-            raise ValueError("parameter 'control_rate': %g Hz is not a whole number of "
-                             "nanoseconds per period" % rate)
+        try:
+            self.period_ns = control_period_ns(rate)
+        except ValueError as error:
+            raise ValueError("parameter 'control_rate': %s" % error) from None
         self.wait_for_recorder = values['wait_for_recorder']
 
         self.controller = None

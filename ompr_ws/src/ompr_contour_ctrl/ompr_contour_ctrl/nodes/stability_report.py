@@ -199,6 +199,7 @@ def main(args=None):
 
     from ompr_kinematics.core.robot import OmprRobot
     from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
+    from ompr_kinematics.core.samples import control_period_ns
     from ompr_contour_ctrl.core.controller_config import (ControllerConfigError,
                                                           load_controller_config)
     from ompr_contour_ctrl.core.stability import stability_report
@@ -214,11 +215,11 @@ def main(args=None):
             strategies = [opts.strategy]
         task = plan_trajectory(opts.path, presets_file=opts.presets or None).samples
         reference = OmprRobot(model).inverse_solution(task)
+        period = control_period_ns(opts.control_rate) * 1e-9
     except (RobotConfigError, ControllerConfigError, PathParameterError, ValueError,
             OSError) as error:
         print('stability_report: error: %s' % error, file=sys.stderr)
         return 2
-    period = round(1e9 / opts.control_rate) * 1e-9
     report = stability_report(model, config, reference, period, strategies=strategies,
                               samples=opts.samples, inner_steps=opts.inner_steps,
                               delay=opts.delay_steps)

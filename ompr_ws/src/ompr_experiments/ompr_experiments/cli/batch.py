@@ -108,9 +108,9 @@ BYTES_PER_STEP = 1600
 def _steps(prepared, parameters, rate):
     """Plant steps of the run (the servo_plant node's rule, core.batch.run_steps)."""
     from ompr_experiments.core.batch import run_steps
-    task = prepared['plan'].samples
+    from ompr_kinematics.core.samples import control_period_ns
     settle = float(parameters['servo_plant'].get('settle_time', 0.5))
-    return run_steps(float(task.time[-1] - task.time[0]), settle, round(1e9 / rate) * 1e-9)
+    return run_steps(prepared['plan'].samples.duration, settle, control_period_ns(rate) * 1e-9)
 
 
 def _available_memory():

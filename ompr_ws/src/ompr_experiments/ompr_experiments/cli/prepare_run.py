@@ -43,6 +43,7 @@ from ompr_contour_ctrl.nodes.trajectory_planner import parameter_names
 from ompr_experiments.cli.run_output import (LOGS_DIR, OutputError, check_output,
                                              create_output)
 from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file, load_robot
+from ompr_kinematics.core.samples import control_period_ns
 from ompr_kinematics.parameter_table import ParameterValueError
 from ompr_experiments.node_parameters import check_parameter_file
 
@@ -189,10 +190,10 @@ def _check_options(options):
         raise RunConfigError('--rate %g: outside %g..%g Hz, the control rates servo_plant and '
                              'contour_controller accept (their control_rate parameters)'
                              % (rate, low, high))
-    if abs(round(1e9 / rate) * rate - 1e9) > 1e-3:
-        raise RunConfigError('--rate %g: the control period must be a whole number of '
-                             'nanoseconds (1e9 / rate an integer, e.g. 1000, 2000, 500 Hz)'
-                             % rate)
+    try:
+        control_period_ns(rate)
+    except ValueError as error:
+        raise RunConfigError('--rate %s' % error) from None
     if not 0 <= options.seed <= MAX_SEED:
         raise RunConfigError('--seed: must be in 0..%d, got %d' % (MAX_SEED, options.seed))
     duration = options.duration

@@ -28,6 +28,7 @@ from ompr_contour_ctrl.core.controller_config import load_controller_config
 from ompr_contour_ctrl.core.trajectories import plan_trajectory
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
+from ompr_kinematics.core.samples import control_period_ns
 from ompr_sim_plant.core.plant import (STATE_IMAGE, PlantCommand, PlantOptions, ServoPlant,
                                        state_image)
 
@@ -135,7 +136,7 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
     controller's error_frenet / tracking_error_world / leg_tracking_error /
     compensation_world (K-1, 3), curvature_radius (K-1,), estimator, the plan, the robot
     model and the controller config, and the loop's wall time."""
-    period_ns = int(round(1e9 / control_rate))
+    period_ns = control_period_ns(control_rate)
     period = period_ns * 1e-9
     model = load_robot(robot_file)
     robot = OmprRobot(model)

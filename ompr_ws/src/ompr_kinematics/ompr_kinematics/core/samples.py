@@ -5,6 +5,7 @@ All arrays share the leading sample axis N; times in s, positions in m (legs) or
 (heads), vectors in the world frame O-XYZ unless a field says otherwise.
 """
 
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -13,6 +14,30 @@ import yaml
 
 AXIS_NAMES = ('ups1', 'ups2', 'ups3', 'head_psi', 'head_phi')
 """Order of the five axes everywhere: three UPS legs (m), then the two heads (rad)."""
+
+
+def control_period_ns(rate: float) -> int:
+    """The control period T of a control rate, in whole nanoseconds.
+
+    Parameters
+    ----------
+    rate : float
+        Control rate f, Hz (> 0).
+
+    Returns
+    -------
+    int
+        T = 1e9 / f ns. The nodes stamp step k at k T on the integer-nanosecond clock, so
+        1e9 / f must be an integer (within 1e-3 ns): ValueError otherwise, e.g. 3000 Hz.
+    """
+    rate = float(rate)
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError('%r Hz: a control rate must be a positive number' % rate)
+    period_ns = int(round(1e9 / rate))
+    if abs(period_ns * rate - 1e9) > 1e-3:
+        raise ValueError('%g Hz is not a whole number of nanoseconds per period (1e9 / rate '
+                         'must be an integer, e.g. 1000, 2000, 500 Hz)' % rate)
+    return period_ns
 
 
 @dataclass

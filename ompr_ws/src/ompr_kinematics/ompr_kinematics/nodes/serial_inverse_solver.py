@@ -30,7 +30,6 @@ import time
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ompr_msgs.msg import Fault, JointReference, TaskReference
 
@@ -41,19 +40,12 @@ from ..core.message_checks import check_task_reference
 from ..core.robot import OmprRobot, ReachabilityError
 from ..core.robot_model import RobotConfigError, load_robot
 from ..parameter_table import Param, ParameterTable, declare_table
-from ..ros_common import check_parameters, run_node
+from ..ros_common import FAULT_QOS, LATCHED, check_parameters, run_node
 from ..writer_guard import POLICIES, GuardedInput
 
 TASK_TOPIC = '/ompr/task_reference'
 JOINT_TOPIC = '/ompr/joint_reference'
 FAULT_TOPIC = '/ompr/fault'
-
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-FAULT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 NODE_NAME = 'serial_inverse_solver'
 METHODS = ('closed_form', 'search')
