@@ -59,16 +59,5 @@ def emit(figure, value, unit, **extra):
     return line
 
 
-def percentiles(values_ms):
-    """p50 / p99 / max (and mean) of a list of milliseconds, rounded to 1 us."""
-    import numpy as np
-    if len(values_ms) == 0:
-        return {'p50_ms': None, 'p99_ms': None, 'max_ms': None, 'mean_ms': None}
-    a = np.asarray(values_ms, dtype=float)
-    return {'p50_ms': round(float(np.percentile(a, 50)), 3),
-            'p99_ms': round(float(np.percentile(a, 99)), 3),
-            'max_ms': round(float(a.max()), 3), 'mean_ms': round(float(a.mean()), 3)}
-
-
 def log(text):
     print('[bench] %s' % text, file=sys.stderr, flush=True)

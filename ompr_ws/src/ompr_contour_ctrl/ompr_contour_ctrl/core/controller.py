@@ -502,16 +502,6 @@ class ContourController:
         sample.parallel_jacobian = extras.parallel.evaluate(t).reshape(3, 3)
         return sample
 
-    def hold_output(self, k, q_measured):
-        """A safe-hold command for step k: no feedforward, no compensation (the plant
-        brakes in MODE_HOLD); references set to the measured position, finite values only."""
-        zero3, zero5 = np.zeros(3), np.zeros(5)
-        q = np.where(np.isfinite(q_measured), q_measured, 0.0) if q_measured is not None \
-            else zero5
-        return ControlOutput(int(k), q.copy(), zero5.copy(), zero5.copy(), zero5.copy(),
-                             zero3.copy(), zero3.copy(), zero3.copy(), zero3.copy(),
-                             zero3.copy(), float('inf'))
-
 
 _COMMAND_SHAPES = (('position_reference', (5,)), ('compensation', (5,)),
                    ('velocity_feedforward', (5,)), ('torque_feedforward', (5,)),

@@ -161,11 +161,6 @@ def check_frames(frames: FrenetFrames, atol=1e-9):
 
 # Closed forms for checks and documentation -------------------------------------------
 
-def circle_curvature(radius):
-    """kappa of a circle of radius R: 1/R."""
-    return 1.0 / np.asarray(radius, dtype=float)
-
-
 def archimedean_curvature(a, theta):
     """kappa of the Archimedean spiral r = a theta at polar angle theta (rad):
     kappa = (2 + theta^2) / (a (1 + theta^2)^(3/2))."""

@@ -199,10 +199,6 @@ class BagMetadata:
     ros_distro: str = ROS_DISTRO
     bag_size: int = 0
 
-    @property
-    def end_time_ns(self):
-        return self.starting_time_ns + self.duration_ns
-
     def topic(self, name):
         for topic in self.topics:
             if topic.name == name:

@@ -231,10 +231,6 @@ class BagWriter:
         with self._lock:
             return name in self._topics
 
-    def topic_names(self):
-        with self._lock:
-            return list(self._topics)
-
     # ----------------------------------------------------------------- messages
     def write(self, topic, data, log_time, publish_time=None, sequence=None):
         """Append one serialized (CDR) message of a registered topic.

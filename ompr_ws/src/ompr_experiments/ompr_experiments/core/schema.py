@@ -112,11 +112,6 @@ def _load_text(type_name, prefixes):
             from None
 
 
-def load_definition(type_name):
-    """The text of the .msg file of a type."""
-    return _load_text(type_name, tuple(ament_prefixes()))
-
-
 def _walk(root_type):
     """(name as spelled, text) for the root and every dependency, in schema order."""
     prefixes = tuple(ament_prefixes())
