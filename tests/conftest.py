@@ -66,6 +66,20 @@ def repo_root():
 
 
 @pytest.fixture(scope='session')
+def arc_batch_bag(tmp_path_factory):
+    """(bag directory, RunData) of a batch run written as a bag, read-only for the tests:
+    the arc, 0.5 s of reference (+ 0.5 s settle), ff_ccc, seed 3, 64 KiB chunks."""
+    from ompr_experiments.cli.batch import batch_parameters
+    from ompr_experiments.core.batch import run_batch_parameters
+    from ompr_experiments.core.batch_bag import write_bag
+    out = tmp_path_factory.mktemp('batch') / 'arc_ff_ccc'
+    params = batch_parameters('arc', 'ff_ccc', str(out), duration=0.5, seed=3)
+    data, extras = run_batch_parameters(params, full=True)
+    write_bag(data, extras, str(out), chunk_size=64 * 1024)
+    return out, data
+
+
+@pytest.fixture(scope='session')
 def ros_domain_id():
     """The ROS domain id of this test session (also exported as ROS_DOMAIN_ID)."""
     return SESSION_DOMAIN_ID

@@ -2,6 +2,7 @@
 
 import io
 import os
+import pathlib
 import sys
 
 import pytest
@@ -20,6 +21,10 @@ TOP_KEYS = ['version', 'storage_identifier', 'duration', 'starting_time', 'messa
 QOS_KEYS = ['history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
             'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions']
 INFINITE = {'sec': 9223372036, 'nsec': 854775807}
+# metadata.yaml of `batch --path arc --strategy ff_ccc --duration 0.3`, as the hand-written
+# emitter (before PyYAML) wrote it; only the install prefix of two paths edited
+OLD_EMITTER_FILE = pathlib.Path(__file__).resolve().parents[1] / 'data' / \
+    'batch_arc_metadata_v9.yaml'
 
 
 @pytest.fixture(scope='module')
@@ -180,3 +185,61 @@ def test_version_9_rejects_qos_as_a_string(bag):
     old = broken.replace('version: 9', 'version: 8')
     with pytest.raises(bm.MetadataError):
         bm.BagMetadata.from_yaml(old)          # "- history: 1" alone is an incomplete profile
+
+
+def _types(node):
+    """The shape of parsed YAML: the same keys in the same order, each leaf's type."""
+    if isinstance(node, dict):
+        return [(key, _types(value)) for key, value in node.items()]
+    if isinstance(node, list):
+        return [_types(item) for item in node]
+    return type(node).__name__
+
+
+def _loaders():
+    return {'PyYAML safe': yaml.safe_load,
+            'ruamel safe (rosbags)': lambda text: YAML(typ='safe').load(io.StringIO(text)),
+            'yaml-cpp-like (all strings)': lambda text: yaml.load(text, Loader=yaml.BaseLoader)}
+
+
+def test_pyyaml_emitter_reads_as_the_old_emitter_did():
+    """A real bag's metadata.yaml from the old emitter and the same metadata from the
+    PyYAML one parse to equal objects (values and types) with every parser."""
+    old = OLD_EMITTER_FILE.read_text(encoding='utf-8')
+    metadata = bm.BagMetadata.from_yaml(old)
+    new = metadata.to_yaml()
+    for name, load in _loaders().items():
+        assert load(new) == load(old), name
+    info = yaml.safe_load(new)[bm.TOP_KEY]
+    assert info['version'] == 9 and isinstance(info['message_count'], int)
+    assert isinstance(info['duration']['nanoseconds'], int)
+    assert isinstance(info['starting_time']['nanoseconds_since_epoch'], int)
+    assert info['custom_data']['seed'] == '0' and info['custom_data']['control_rate'] == '1000.0'
+    for entry in info['topics_with_message_count']:
+        profiles = entry['topic_metadata']['offered_qos_profiles']
+        assert isinstance(profiles, list) and profiles
+        assert all(type(p['depth']) is int and type(p['deadline']['sec']) is int
+                   and type(p['avoid_ros_namespace_conventions']) is bool for p in profiles)
+    # the MCAP record (no top key) and the channels' QoS strings (YAML text of the list)
+    assert yaml.safe_load(metadata.serialized_metadata()) == yaml.safe_load(old)[bm.TOP_KEY]
+    first = metadata.topics[0].offered_qos_profiles
+    assert yaml.safe_load(bm.qos_profiles_to_yaml(first)) == \
+        info['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles']
+
+
+def test_a_batch_bag_has_the_old_emitters_fields_and_opens_with_rosbags(arc_batch_bag):
+    """A bag written now (PyYAML emitter) has the fields and types of the old emitter's
+    file, and rosbags' Reader, which parses metadata.yaml, reads all its messages."""
+    from rosbags.rosbag2 import Reader
+    bag_dir, _ = arc_batch_bag
+    text = (bag_dir / bm.METADATA_FILENAME).read_text(encoding='utf-8')
+    old = yaml.safe_load(OLD_EMITTER_FILE.read_text(encoding='utf-8'))[bm.TOP_KEY]
+    new = yaml.safe_load(text)[bm.TOP_KEY]
+    assert _types(new) == _types(old)
+    assert '&id' not in text and '*id' not in text and not text.endswith('\n')
+    with Reader(bag_dir) as reader:
+        assert reader.message_count == new['message_count'] > 0
+        assert sum(1 for _ in reader.messages()) == new['message_count']
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts == {t['topic_metadata']['name']: t['message_count']
+                      for t in new['topics_with_message_count']}

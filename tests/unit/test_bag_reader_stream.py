@@ -233,15 +233,8 @@ def write_messy_bag(path, encode=None, steps=60):
 
 
 @pytest.fixture(scope='module')
-def batch_bag(tmp_path_factory):
-    from ompr_experiments.cli.batch import batch_parameters
-    from ompr_experiments.core.batch import run_batch_parameters
-    from ompr_experiments.core.batch_bag import write_bag
-    out = tmp_path_factory.mktemp('stream') / 'arc_ff_ccc'
-    params = batch_parameters('arc', 'ff_ccc', str(out), duration=0.5, seed=3)
-    data, extras = run_batch_parameters(params, full=True)
-    write_bag(data, extras, str(out), chunk_size=64 * 1024)
-    return out, data
+def batch_bag(arc_batch_bag):
+    return arc_batch_bag
 
 
 @pytest.fixture(scope='module')

@@ -7,17 +7,20 @@ keys, enum names of version 9, `serialize_rclcpp_qos_vector` = YAML::Dump of the
 `rosbag2_storage/src/rosbag2_storage/metadata_io.cpp` (top key
 `rosbag2_bagfile_information`, `fout << node`: yaml-cpp block style, no trailing newline).
 
-Everything is emitted by a small yaml-cpp-style emitter (block mappings, sequences indented
-under their key, ``~`` for an empty custom_data, ``""`` for empty strings, ``[]`` for an
-empty list) so the text has no YAML anchors and needs no PyYAML at write time. A string
-that a YAML 1.1/1.2 reader could take for another type is double-quoted.
+The text is PyYAML's with a dumper shaped like yaml-cpp's output (`_MetadataDumper`): block
+style, sequences indented under their key, no aliases (rosbag2's parser and rosbags'
+expect none; PyYAML would write `&id001` for a repeated QoS dict), ``~`` for an empty
+custom_data, ``""`` for empty strings, ``[]`` for an empty list, no final newline, no
+line folding. A string that a YAML 1.1/1.2 reader could take for another type is
+double-quoted; integers and booleans are plain, so every reader types them alike.
 """
 
 import dataclasses
-import json
 import os
 import re
 from typing import Dict, List, Optional, Tuple
+
+import yaml
 
 METADATA_FILENAME = 'metadata.yaml'
 # While a bag is written its metadata snapshots go here: metadata.yaml appears only when the
@@ -123,7 +126,7 @@ def qos_profiles_to_yaml(profiles):
     """The channel metadata string `offered_qos_profiles`: YAML::Dump of the profile list."""
     if not profiles:
         return '[]'
-    return '\n'.join(_emit_sequence([p.to_dict() for p in profiles], 0))
+    return _dump([p.to_dict() for p in profiles])
 
 
 def qos_profiles_from_yaml(text, where='offered_qos_profiles'):
@@ -224,11 +227,11 @@ class BagMetadata:
 
     def to_yaml(self):
         """The text of metadata.yaml."""
-        return '\n'.join(_emit_mapping({TOP_KEY: self.to_dict()}, 0))
+        return _dump({TOP_KEY: self.to_dict()})
 
     def serialized_metadata(self):
         """The `serialized_metadata` value of the MCAP metadata record named `rosbag2`."""
-        return '\n'.join(_emit_mapping(self.to_dict(), 0))
+        return _dump(self.to_dict())
 
     @classmethod
     def from_yaml(cls, text, source=METADATA_FILENAME):
@@ -432,7 +435,6 @@ def _nested_int(node, key, inner, where):
 
 def _load_yaml(text, source):
     """Load YAML the way yaml-cpp sees it: every scalar a string (no type guessing)."""
-    import yaml
     try:
         return yaml.load(text, Loader=yaml.BaseLoader)
     except yaml.YAMLError as error:
@@ -441,70 +443,42 @@ def _load_yaml(text, source):
 
 # --------------------------------------------------------------------------- emitter
 _NULLS = frozenset(('', '~', 'null', 'Null', 'NULL'))
+# Strings written plain: identifiers and paths that no YAML 1.1 (PyYAML, yaml-cpp) or 1.2
+# (ruamel, as rosbags reads) resolver takes for a number, bool or null ('1e3' is a float
+# in 1.2 only); any other string is double-quoted.
 _PLAIN = re.compile(r'[A-Za-z_/][A-Za-z0-9_./-]*\Z')
 _RESERVED = frozenset(('y', 'n', 'yes', 'no', 'true', 'false', 'on', 'off', 'null', '~'))
 
 
-def _scalar(value):
-    if value is None:
-        return '~'
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    text = str(value)
-    if text == '':
-        return '""'
-    if _PLAIN.match(text) and text.lower() not in _RESERVED:
-        return text
-    return json.dumps(text, ensure_ascii=True)
+def _represent_str(dumper, text):
+    plain = bool(_PLAIN.match(text)) and text.lower() not in _RESERVED
+    return dumper.represent_scalar('tag:yaml.org,2002:str', text,
+                                   style=None if plain else '"')
+
+
+class _MetadataDumper(yaml.SafeDumper):
+    """yaml.SafeDumper writing yaml-cpp's block layout, without aliases."""
+
+    def ignore_aliases(self, data):
+        return True
+
+    def increase_indent(self, flow=False, indentless=False):
+        # yaml-cpp indents a block sequence under its mapping key; PyYAML would not
+        return super().increase_indent(flow, False)
+
+
+_MetadataDumper.add_representer(
+    type(None), lambda dumper, _: dumper.represent_scalar('tag:yaml.org,2002:null', '~'))
+_MetadataDumper.add_representer(str, _represent_str)
+
+
+def _dump(data):
+    """YAML text of plain data (dict, list, str, int, bool, None), yaml-cpp's layout."""
+    text = yaml.dump(data, Dumper=_MetadataDumper, default_flow_style=False, sort_keys=False,
+                     allow_unicode=False, width=1 << 30)
+    return text[:-1] if text.endswith('\n') else text
 
 
 def yaml_scalar(value):
     """One YAML scalar as this module emits it (plain when unambiguous, else quoted)."""
-    return _scalar(value)
-
-
-def _emit_mapping(mapping, indent):
-    pad = ' ' * indent
-    lines = []
-    for key, value in mapping.items():
-        key = _scalar(key)
-        if isinstance(value, dict):
-            if value:
-                lines.append('%s%s:' % (pad, key))
-                lines.extend(_emit_mapping(value, indent + 2))
-            else:
-                lines.append('%s%s: {}' % (pad, key))
-        elif isinstance(value, (list, tuple)):
-            if value:
-                lines.append('%s%s:' % (pad, key))
-                lines.extend(_emit_sequence(value, indent + 2))
-            else:
-                lines.append('%s%s: []' % (pad, key))
-        else:
-            lines.append('%s%s: %s' % (pad, key, _scalar(value)))
-    return lines
-
-
-def _emit_sequence(items, indent):
-    pad = ' ' * indent
-    lines = []
-    for item in items:
-        if isinstance(item, dict) and item:
-            inner = _emit_mapping(item, indent + 2)
-            lines.append(pad + '- ' + inner[0][indent + 2:])
-            lines.extend(inner[1:])
-        elif isinstance(item, (list, tuple)) and item:
-            inner = _emit_sequence(item, indent + 2)
-            lines.append(pad + '- ' + inner[0][indent + 2:])
-            lines.extend(inner[1:])
-        elif isinstance(item, dict):
-            lines.append(pad + '- {}')
-        elif isinstance(item, (list, tuple)):
-            lines.append(pad + '- []')
-        else:
-            lines.append(pad + '- ' + _scalar(item))
-    return lines
+    return _dump({'k': value})[len('k: '):]
