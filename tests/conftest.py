@@ -12,12 +12,11 @@ instead of sleeping).
 
 import fcntl
 import os
-import pathlib
 import time
 
 import pytest
+from support import REPO
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 LOOPBACK_PROFILE = REPO / 'config' / 'fastdds_loopback.xml'
 DEFAULT_DOMAIN_ID = 77          # scripts/env.sh default; tests never use it
 _DOMAIN_RANGE = range(1, 102)   # 0..101 is the portable range for Fast DDS on Linux
@@ -63,6 +62,49 @@ os.environ['ROS_DOMAIN_ID'] = str(SESSION_DOMAIN_ID)
 @pytest.fixture(scope='session')
 def repo_root():
     return REPO
+
+
+# --------------------------------------------------------- the default robot and the arc
+# One instance per test module (as each module had its own before): a test may configure
+# the objects it gets, the next module gets fresh ones.
+@pytest.fixture(scope='module')
+def model():
+    """The default RobotModel (config/ompr_robot.yaml of ompr_kinematics)."""
+    from ompr_kinematics.core.robot_model import load_robot
+    return load_robot()
+
+
+@pytest.fixture(scope='module')
+def robot(model):
+    """OmprRobot of the default model (kinematics, inverse solution)."""
+    from ompr_kinematics.core.robot import OmprRobot
+    return OmprRobot(model)
+
+
+@pytest.fixture(scope='module')
+def config():
+    """The default ControllerConfig (config/controller_gains.yaml of ompr_contour_ctrl)."""
+    from ompr_contour_ctrl.core.controller_config import load_controller_config
+    return load_controller_config()
+
+
+@pytest.fixture(scope='module')
+def arc_plan():
+    """The planner's Plan of the paper's arc preset (20 s, sampled every 20 ms)."""
+    from ompr_contour_ctrl.core.trajectories import plan_trajectory
+    return plan_trajectory('arc')
+
+
+@pytest.fixture(scope='module')
+def arc_task(arc_plan):
+    """TaskSamples of the arc preset."""
+    return arc_plan.samples
+
+
+@pytest.fixture(scope='module')
+def arc_joints(robot, arc_task):
+    """JointSamples of the arc preset (closed-form inverse solution)."""
+    return robot.inverse_solution(arc_task)
 
 
 @pytest.fixture(scope='session')

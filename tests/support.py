@@ -198,3 +198,68 @@ def read_until(process, needle, timeout):
     finally:
         selector.close()
     return ''.join(lines)
+
+
+# -- one servo axis of Fig. 8 as transfer functions, built from the block diagram alone ----
+# (polynomial (num, den) pairs in s, highest power first: an independent check of
+# ompr_kinematics.core.servo_model and ompr_contour_ctrl.core.stability)
+
+LEG_LOAD_MASS = 250.0     # kg, a typical leg-space M_q(i, i) of the default robot
+
+
+def servo_axis(model, name):
+    """(servo constants, rigid load, viscous friction) of one axis of a RobotModel alone:
+    a leg carries LEG_LOAD_MASS, a head its own load inertia."""
+    c = model.servo_by_name(name)
+    load = LEG_LOAD_MASS if name.startswith('ups') else c.load_inertia
+    return c, load, c.viscous_friction
+
+
+def tf_series(*tfs):
+    """The product of transfer functions (num, den)."""
+    import numpy as np
+    num, den = np.array([1.0]), np.array([1.0])
+    for n, d in tfs:
+        num, den = np.polymul(num, n), np.polymul(den, d)
+    return num, den
+
+
+def tf_feedback(forward, back=((1.0,), (1.0,))):
+    """forward / (1 + forward * back), negative feedback (unity by default)."""
+    import numpy as np
+    fn, fd = forward
+    bn, bd = back
+    return np.polymul(fn, bd), np.polyadd(np.polymul(fd, bd), np.polymul(fn, bn))
+
+
+def servo_blocks(c, mass, viscous):
+    """The blocks G1..G6 and Ke of Fig. 8 for servo constants c driving a rigid load of
+    `mass` (kg or kg m^2, at the axis) with viscous friction `viscous`; G5 is current ->
+    axis speed with the motor's reflected inertia and damping eta J n^2, eta B_1 n^2."""
+    import numpy as np
+    n = c.transmission
+    M = c.efficiency * c.J * n * n + mass
+    B = c.efficiency * c.B_1 * n * n + viscous
+    return dict(
+        G1=(np.array([c.K_pv * c.tau_v, c.K_pv]), np.array([c.tau_v, 0.0])),
+        G2=(np.array([c.K_pl * c.tau_l, c.K_pl]), np.array([c.tau_l, 0.0])),
+        G3=(np.array([c.K_w]), np.array([c.T_w, 1.0])),
+        G4=(np.array([1.0]), np.array([c.L, c.R])),
+        G5=(np.array([c.efficiency * n * c.K_T]), np.array([M, B])),
+        G6=(np.array([c.K_h]), np.array([c.T_h, 1.0])),
+        Ke=(np.array([c.K_e * n]), np.array([1.0])))
+
+
+def servo_loops(c, mass, viscous):
+    """(closed loop q/r, open position loop, open speed loop, open current loop) of the
+    nested loops of Fig. 8 (servo_blocks)."""
+    import numpy as np
+    g = servo_blocks(c, mass, viscous)
+    armature = tf_feedback(g['G4'], tf_series(g['G5'], g['Ke']))          # u_a -> i, back EMF
+    current_open = tf_series(g['G2'], g['G3'], armature, g['G6'])          # e_i -> i_f
+    current = tf_feedback(tf_series(g['G2'], g['G3'], armature), g['G6'])  # i_c -> i
+    speed_open = tf_series(g['G1'], current, g['G5'])                      # e_v -> v
+    integrator = (np.array([1.0]), np.array([1.0, 0.0]))
+    position_open = tf_series((np.array([c.K_p]), np.array([1.0])), tf_feedback(speed_open),
+                              integrator)
+    return tf_feedback(position_open), position_open, speed_open, current_open

@@ -9,14 +9,13 @@ must form no cycle, and docs/architecture.md's package list must state them.
 """
 
 import ast
-import pathlib
 import re
 import sys
 import xml.etree.ElementTree as ElementTree
 
 import pytest
+from support import REPO
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
 SRC = REPO / 'ompr_ws' / 'src'
 PYTHON_PACKAGES = ('ompr_kinematics', 'ompr_contour_ctrl', 'ompr_sim_plant',
                    'ompr_experiments', 'ompr_strategy_example')

@@ -4,7 +4,6 @@ its named stops (hold, deadline misses), startup
 timeout, and a clean SIGTERM of the process."""
 
 import os
-import pathlib
 import select
 import signal
 import subprocess
@@ -31,8 +30,8 @@ from ompr_sim_plant.nodes.servo_plant import (COMMAND_TOPIC, DIAGNOSTICS_QOS,
                                               JOINT_REFERENCE_TOPIC, JOINT_STATE_TOPIC,
                                               LATCHED, STREAM, TOOL_POSE_TOPIC,
                                               ServoPlantNode)
+from support import REPO
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
 ROBOT_FILE = str(REPO / 'ompr_ws' / 'src' / 'ompr_kinematics' / 'config' / 'ompr_robot.yaml')
 PERIOD_NS = 1_000_000
 DURATION = 0.03            # s of reference

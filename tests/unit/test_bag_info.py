@@ -16,9 +16,9 @@ from ompr_experiments.core.bag_writer import BagWriter
 
 sys.path.insert(0, os.path.dirname(__file__))
 from test_bag_writer import write_sample_bag  # noqa: E402
+from support import REPO
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-FALLBACK_DIR = os.path.join(REPO, 'tools', 'ros2_fallback')
+FALLBACK_DIR = str(REPO / 'tools' / 'ros2_fallback')
 FALLBACK_ROS2 = os.path.join(FALLBACK_DIR, 'bin', 'ros2')
 
 

@@ -9,7 +9,6 @@ import json
 import dataclasses
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,8 +24,8 @@ from ompr_experiments.core.recorded_topics import GRAPH_TOPICS_BY_NAME
 from ompr_experiments.core.run_data import RunData
 from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES
+from support import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 MS = 1_000_000
 T0 = 1_797_000_000_000_000_000          # log time of the first message (ns)
 

@@ -16,11 +16,6 @@ finite = st.floats(-5e-3, 5e-3, allow_nan=False)
 
 
 @pytest.fixture(scope='module')
-def arc():
-    return plan_trajectory('arc')
-
-
-@pytest.fixture(scope='module')
 def spiral():
     return plan_trajectory('spiral')
 
@@ -39,19 +34,19 @@ def _lagged(plan, u_ref, lag, lateral=0.0, dz=0.0):
     return actual, path.point(u_ref), frames
 
 
-def test_osculating_circle_is_exact_on_a_circle(arc):
+def test_osculating_circle_is_exact_on_a_circle(arc_plan):
     rng = np.random.default_rng(3)
     count = 400
-    u_ref = rng.uniform(0.1, arc.path.u_end - 0.1, count)
+    u_ref = rng.uniform(0.1, arc_plan.path.u_end - 0.1, count)
     lag = rng.uniform(-0.02, 0.02, count)
     lateral = rng.uniform(-2e-3, 2e-3, count)
     dz = rng.uniform(-1e-3, 1e-3, count)
-    actual, reference, frames = _lagged(arc, u_ref, lag, lateral, 0.0)
+    actual, reference, frames = _lagged(arc_plan, u_ref, lag, lateral, 0.0)
     actual = actual + dz[:, None] * [0, 0, 1]
     args = (actual, reference, frames.tangent, frames.normal, frames.binormal,
             frames.curvature_radius)
     osc = ce.estimate(*args)
-    exact = ce.estimate(*args, estimator='exact', path=arc.path)
+    exact = ce.estimate(*args, estimator='exact', path=arc_plan.path)
     np.testing.assert_allclose(osc.error_world, exact.error_world, atol=1e-14)
     np.testing.assert_allclose(osc.magnitude, np.hypot(lateral, dz), atol=1e-14)
     np.testing.assert_allclose(osc.error_frenet, exact.error_frenet, atol=1e-14)
@@ -165,8 +160,8 @@ def test_centre_of_curvature_gives_no_nan():
     assert all(math.isfinite(v) for v in frenet_1)
 
 
-def test_frenet_world_round_trip(arc):
-    s = arc.samples
+def test_frenet_world_round_trip(arc_plan):
+    s = arc_plan.samples
     rng = np.random.default_rng(5)
     vectors = rng.normal(size=(s.sample_count, 3))
     components = ce.frenet_components(vectors, s.tangent, s.normal, s.binormal)

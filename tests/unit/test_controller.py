@@ -14,26 +14,9 @@ from ompr_contour_ctrl.core.cross_coupling import (CrossCouplingController,
 from ompr_contour_ctrl.core.reference_interpolation import LinearReference, QuinticReference
 from ompr_contour_ctrl.core.trajectories import build_trajectory, path_from_parameters
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_sim_plant.core.plant import PlantCommand, PlantOptions, ServoPlant
 
 T = 0.001
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_robot()
-
-
-@pytest.fixture(scope='module')
-def arc(model):
-    task = build_trajectory('arc')
-    return task, OmprRobot(model).inverse_solution(task)
-
-
-@pytest.fixture(scope='module')
-def config():
-    return load_controller_config()
 
 
 # -- reference interpolation ---------------------------------------------------------------
@@ -113,8 +96,8 @@ def test_cross_coupling_derivative_is_filtered():
 
 # -- eqs. (40), (41), (44) ---------------------------------------------------------------------
 
-def test_forward_channel_gains_reproduce_eq_41(arc, model):
-    _, joints = arc
+def test_forward_channel_gains_reproduce_eq_41(arc_joints, model):
+    joints = arc_joints
     robot = OmprRobot(model)
     k = 400
     q = joints.position[k]
@@ -131,10 +114,10 @@ def test_forward_channel_gains_reproduce_eq_41(arc, model):
     np.testing.assert_allclose(compensation_gains(j_e, frenet), j_e @ frenet)
 
 
-def test_compensation_points_against_the_contour_error(model, arc, config):
+def test_compensation_points_against_the_contour_error(model, arc_task, arc_joints, config):
     """A known leg error: the compensation, mapped back to the task space, opposes the
     contour deviation (moving the tool along it reduces the distance to the path)."""
-    task, joints = arc
+    task, joints = arc_task, arc_joints
     exact = path_from_parameters(task.path_name, task.path_parameters)
     robot = OmprRobot(model)
     ctrl = ContourController(model, joints, config, 'ccc', T)
@@ -156,8 +139,8 @@ def test_compensation_points_against_the_contour_error(model, arc, config):
 
 # -- strategies ------------------------------------------------------------------------------
 
-def test_strategies_switch_compensation_and_feedforward(model, arc, config):
-    _, joints = arc
+def test_strategies_switch_compensation_and_feedforward(model, arc_joints, config):
+    joints = arc_joints
     k = 3000
     outputs = {}
     for name in ('pid', 'ccc', 'ff_ccc'):

@@ -13,24 +13,11 @@ import pytest
 
 from ompr_contour_ctrl.core.controller import ContourController, _step_kernel
 from ompr_contour_ctrl.core.controller_config import load_controller_config
-from ompr_contour_ctrl.core.trajectories import build_trajectory
 from ompr_kinematics.core import fast
 from ompr_kinematics.core.jit import HAVE_JIT, python_function
 from ompr_kinematics.core.parallel import ForwardKinematicsError
-from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 
 RTOL = 1e-12
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_robot()
-
-
-@pytest.fixture(scope='module')
-def robot(model):
-    return OmprRobot(model)
 
 
 @pytest.fixture(scope='module')
@@ -178,11 +165,6 @@ FIELDS = ('position_reference', 'compensation', 'velocity_feedforward', 'torque_
           'compensation_world')
 
 
-@pytest.fixture(scope='module')
-def arc(robot):
-    return robot.inverse_solution(build_trajectory('arc'))
-
-
 # The contour and tracking errors and the compensation are small differences of the joint
 # positions (~1 m): the 1-ulp differences of the interpolated reference (a sum in another
 # order) give them ~1e-16 m, so they are compared relative to that operand scale.
@@ -220,49 +202,49 @@ def _compare_controllers(fast_ctrl, ref_ctrl, joints, steps, seed, noise=2e-5):
 
 
 @pytest.mark.parametrize('strategy', ['pid', 'ccc', 'ff_ccc'])
-def test_controller_fast_step_matches_the_reference(model, arc, strategy):
+def test_controller_fast_step_matches_the_reference(model, arc_joints, strategy):
     config = load_controller_config()
-    a = ContourController(model, arc, config, strategy, 1e-3)
-    b = ContourController(model, arc, config, strategy, 1e-3, fast=False)
+    a = ContourController(model, arc_joints, config, strategy, 1e-3)
+    b = ContourController(model, arc_joints, config, strategy, 1e-3, fast=False)
     assert a.fast == HAVE_JIT and not b.fast
     if not a.fast:
-        a = ContourController(model, arc, config, strategy, 1e-3, fast=True)
+        a = ContourController(model, arc_joints, config, strategy, 1e-3, fast=True)
     steps = list(range(-3, 400)) + list(range(400, 20010, 37)) + [20000, 20001, 25000]
-    worst = _compare_controllers(a, b, arc, steps, 1)
+    worst = _compare_controllers(a, b, arc_joints, steps, 1)
     assert max(worst.values()) <= RTOL, worst
 
 
-def test_controller_fast_step_other_estimator_and_no_head_errors(model, arc):
+def test_controller_fast_step_other_estimator_and_no_head_errors(model, arc_joints):
     config = load_controller_config()
     config = type(config)(**{**config.__dict__, 'estimator': 'tangential',
                              'include_head_errors': False})
-    a = ContourController(model, arc, config, 'ff_ccc', 1e-3, fast=True)
-    b = ContourController(model, arc, config, 'ff_ccc', 1e-3, fast=False)
-    worst = _compare_controllers(a, b, arc, range(0, 20000, 13), 2)
+    a = ContourController(model, arc_joints, config, 'ff_ccc', 1e-3, fast=True)
+    b = ContourController(model, arc_joints, config, 'ff_ccc', 1e-3, fast=False)
+    worst = _compare_controllers(a, b, arc_joints, range(0, 20000, 13), 2)
     assert max(worst.values()) <= RTOL, worst
 
 
-def test_controller_fast_step_saturates_and_resets_like_the_reference(model, arc):
+def test_controller_fast_step_saturates_and_resets_like_the_reference(model, arc_joints):
     """Large errors drive G_c into its output limit (anti-windup branch); reset() clears
     the state on both paths alike."""
     config = load_controller_config()
-    a = ContourController(model, arc, config, 'ccc', 1e-3, fast=True)
-    b = ContourController(model, arc, config, 'ccc', 1e-3, fast=False)
-    worst = _compare_controllers(a, b, arc, range(0, 3000, 3), 3, noise=5e-3)
+    a = ContourController(model, arc_joints, config, 'ccc', 1e-3, fast=True)
+    b = ContourController(model, arc_joints, config, 'ccc', 1e-3, fast=False)
+    worst = _compare_controllers(a, b, arc_joints, range(0, 3000, 3), 3, noise=5e-3)
     assert max(worst.values()) <= RTOL, worst
     limit = b.cross_coupling.limit
     assert np.any(np.isclose(np.abs(b.cross_coupling.output), limit))    # it did saturate
     a.reset()
     b.reset()
-    worst = _compare_controllers(a, b, arc, range(0, 600), 4)
+    worst = _compare_controllers(a, b, arc_joints, range(0, 600), 4)
     assert max(worst.values()) <= RTOL, worst
 
 
-def test_controller_fast_step_accepts_lists_and_other_arrays(model, arc):
+def test_controller_fast_step_accepts_lists_and_other_arrays(model, arc_joints):
     config = load_controller_config()
-    a = ContourController(model, arc, config, 'ff_ccc', 1e-3, fast=True)
-    b = ContourController(model, arc, config, 'ff_ccc', 1e-3, fast=False)
-    q = arc.position[10] + 1e-5
+    a = ContourController(model, arc_joints, config, 'ff_ccc', 1e-3, fast=True)
+    b = ContourController(model, arc_joints, config, 'ff_ccc', 1e-3, fast=False)
+    q = arc_joints.position[10] + 1e-5
     readonly = q.copy()
     readonly.setflags(write=False)
     for value in (list(q), q.astype(np.float32), readonly, np.repeat(q, 2)[::2]):
@@ -272,9 +254,9 @@ def test_controller_fast_step_accepts_lists_and_other_arrays(model, arc):
             np.testing.assert_allclose(getattr(x, f), getattr(y, f), rtol=1e-12, atol=1e-15)
 
 
-def test_controller_outputs_are_fresh_arrays_every_step(model, arc):
-    a = ContourController(model, arc, load_controller_config(), 'ff_ccc', 1e-3, fast=True)
-    q = arc.position[0]
+def test_controller_outputs_are_fresh_arrays_every_step(model, arc_joints):
+    a = ContourController(model, arc_joints, load_controller_config(), 'ff_ccc', 1e-3, fast=True)
+    q = arc_joints.position[0]
     first = a.step(0, q, q)
     kept = first.position_reference.copy()
     a.step(500, q + 1e-4, q)
@@ -283,19 +265,19 @@ def test_controller_outputs_are_fresh_arrays_every_step(model, arc):
 
 
 @pytest.mark.skipif(not HAVE_JIT, reason='numba is not installed')
-def test_controller_compiles_at_construction_not_in_the_loop(model, arc):
-    a = ContourController(model, arc, load_controller_config(), 'ff_ccc', 1e-3)
+def test_controller_compiles_at_construction_not_in_the_loop(model, arc_joints):
+    a = ContourController(model, arc_joints, load_controller_config(), 'ff_ccc', 1e-3)
     before = len(_step_kernel.signatures)
     assert before >= 1
-    q = arc.position[0].copy()
+    q = arc_joints.position[0].copy()
     for k in range(50):
         a.step(k, q, q)
     assert len(_step_kernel.signatures) == before
 
 
-def test_controller_plain_python_kernel_gives_the_compiled_result(model, arc):
-    a = ContourController(model, arc, load_controller_config(), 'ff_ccc', 1e-3, fast=True)
-    q = arc.position[40] + 1e-5
+def test_controller_plain_python_kernel_gives_the_compiled_result(model, arc_joints):
+    a = ContourController(model, arc_joints, load_controller_config(), 'ff_ccc', 1e-3, fast=True)
+    q = arc_joints.position[40] + 1e-5
     for t in (-0.5, 0.0, 0.0375, 7.3, 19.999, 25.0):
         outs, states, rhos = [], [], []
         for kern in (_step_kernel, python_function(_step_kernel)):

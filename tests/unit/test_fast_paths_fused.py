@@ -13,7 +13,6 @@ from ompr_experiments.core.batch import simulate
 from ompr_kinematics.core.jit import HAVE_JIT
 from ompr_kinematics.core.parallel import ForwardKinematicsError
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_sim_plant.core import _plant_kernels
 from ompr_sim_plant.core.plant import (MODE_HOLD, STATE_IMAGE, CommandError, PlantCommand,
                                        PlantOptions, PlantState, ServoPlant, state_image)
@@ -23,11 +22,6 @@ STATE_FIELDS = ('position', 'velocity', 'true_position', 'true_velocity', 'effor
                 'tool_rotation', 'tool_velocity', 'tool_angular_velocity', 'saturated')
 
 needs_jit = pytest.mark.skipif(not HAVE_JIT, reason='numba is not installed')
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_robot()
 
 
 def _start(model):
@@ -188,17 +182,17 @@ def test_state_image_is_the_flat_array_of_a_copied_state(model):
 
 
 @pytest.fixture(scope='module')
-def arc(model):
+def short_arc(model):
     task = build_trajectory('arc', duration=0.5)
     return OmprRobot(model).inverse_solution(task)
 
 
 @needs_jit
-def test_step_into_writes_what_step_returns(model, arc):
+def test_step_into_writes_what_step_returns(model, short_arc):
     config = load_controller_config()
-    a = ContourController(model, arc, config, 'ff_ccc', 1e-3)
-    b = ContourController(model, arc, config, 'ff_ccc', 1e-3)
-    q = arc.position[0] + 1e-5
+    a = ContourController(model, short_arc, config, 'ff_ccc', 1e-3)
+    b = ContourController(model, short_arc, config, 'ff_ccc', 1e-3)
+    q = short_arc.position[0] + 1e-5
     image = np.full(len(q) + 7, 7.0)
     image[:5] = q
     out = np.empty(OUTPUT_IMAGE[-1][2])
@@ -210,7 +204,7 @@ def test_step_into_writes_what_step_returns(model, arc):
             np.testing.assert_array_equal(out[start:stop], getattr(expected, name))
     with pytest.raises(ValueError, match='35 output'):
         a.step_into(0, q, out[:30])
-    learning = ContourController(model, arc, config, 'ff_ccc_ilc', 1e-3,
+    learning = ContourController(model, short_arc, config, 'ff_ccc_ilc', 1e-3,
                                  check_stability=False)
     with pytest.raises(TypeError, match='no learning'):
         learning.step_into(0, q, out)

@@ -15,7 +15,6 @@ from ompr_contour_ctrl.core.trajectories import build_trajectory
 from ompr_kinematics.core import fast as fastkin
 from ompr_kinematics.core.jit import HAVE_JIT
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_sim_plant.core import _plant_kernels, _servo_kernels
 from ompr_sim_plant.core.plant import (MODE_HOLD, CommandError, PlantCommand, PlantOptions,
                                        PlantState, ServoPlant)
@@ -24,11 +23,6 @@ from ompr_sim_plant.core.servo_bank import ServoBank
 STATE_FIELDS = ('position', 'velocity', 'true_position', 'true_velocity', 'effort', 'current',
                 'platform_position', 'platform_velocity', 'tool_position', 'tool_axis',
                 'tool_rotation', 'tool_velocity', 'tool_angular_velocity')
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_robot()
 
 
 @pytest.fixture(scope='module')

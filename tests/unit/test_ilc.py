@@ -14,8 +14,6 @@ from ompr_contour_ctrl.core.controller_config import (ControllerConfigError,
 from ompr_contour_ctrl.core.trajectories import build_trajectory
 from ompr_experiments.core import metrics
 from ompr_experiments.core.batch import run_batch
-from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 
 T = 1e-3
 # 2 s of the arc, open: a return move (0.118 m chord at 0.1 m/s, 2.6 s) and the default
@@ -25,19 +23,8 @@ SHORT_ARC = {'duration': 2.0, 'arc.sweep': 0.6, 'time_scaling': 'smooth', 'ramp_
 
 
 @pytest.fixture(scope='module')
-def model():
-    return load_robot()
-
-
-@pytest.fixture(scope='module')
-def config():
-    return load_controller_config()
-
-
-@pytest.fixture(scope='module')
-def arc3(model):
-    task = build_trajectory('arc', passes=3, **SHORT_ARC)
-    return OmprRobot(model).inverse_solution(task)
+def arc3(robot):
+    return robot.inverse_solution(build_trajectory('arc', passes=3, **SHORT_ARC))
 
 
 def _gains_file(tmp_path, **ilc_changes):

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_kinematics.core.samples import TaskSamples
 from ompr_sim_plant.core.plant import (MODE_HOLD, CommandError, PlantCommand, PlantOptions,
                                        PlantState, ServoPlant)
@@ -14,13 +13,8 @@ LINE_X = np.linspace(-0.35, 0.35, 5)      # the paper's 700 mm line in Z = 1097 
 
 
 @pytest.fixture(scope='module')
-def robot():
-    return load_robot()
-
-
-@pytest.fixture(scope='module')
-def machine(robot):
-    return OmprRobot(robot)
+def machine(model):
+    return OmprRobot(model)
 
 
 def _line_poses(machine, xs=LINE_X):
@@ -59,14 +53,14 @@ def _unload_drives(plant):
         getattr(bank, name)[:] = 0.0
 
 
-def test_holding_still_needs_the_gravity_forces_of_the_model(robot, machine):
+def test_holding_still_needs_the_gravity_forces_of_the_model(model, machine):
     """From drives without holding current, the loops settle on the leg forces G_q of eq.
     (25) at every pose of the paper's line; UPS1 pushes (+) and UPS2, UPS3 pull (-), so
     UPS1's is the largest (signed) driving force, as in Fig. 11."""
     q, r2, _ = _line_poses(machine)
     G = machine.dynamics.static_leg_forces(r2)
     for k in range(q.shape[0]):
-        plant = ServoPlant(robot, PlantOptions(tool_pose=False))
+        plant = ServoPlant(model, PlantOptions(tool_pose=False))
         plant.reset(q[k])
         _unload_drives(plant)
         state = _hold(plant, q[k], 1.5)
@@ -79,9 +73,9 @@ def test_holding_still_needs_the_gravity_forces_of_the_model(robot, machine):
         assert f[0] == max(f)
 
 
-def test_reset_starts_at_rest_on_the_gravity_load(robot, centre_pose):
+def test_reset_starts_at_rest_on_the_gravity_load(model, centre_pose):
     q0, _, _ = centre_pose
-    plant = ServoPlant(robot)
+    plant = ServoPlant(model)
     state = plant.reset(q0)
     G = plant.kin.dynamics.static_leg_forces(state.platform_position)
     assert np.allclose(state.effort[:3], G, rtol=1e-12)
@@ -92,12 +86,12 @@ def test_reset_starts_at_rest_on_the_gravity_load(robot, centre_pose):
     assert state.step_index == 200 and state.time == pytest.approx(0.2)
 
 
-def test_first_command_with_feedforward_starts_bumpless(robot, centre_pose):
+def test_first_command_with_feedforward_starts_bumpless(model, centre_pose):
     """The drives start from the equilibrium that includes the first command's torque
     feedforward (P16): a feedforward of the gravity forces at rest moves nothing, and the
     integrators do not add the gravity a second time."""
     q0, _, _ = centre_pose
-    plant = ServoPlant(robot)
+    plant = ServoPlant(model)
     state = plant.reset(q0)
     gravity = np.concatenate([state.effort[:3], np.zeros(2)])
     cmd = PlantCommand(position_reference=q0.copy(), torque_feedforward=gravity)
@@ -108,7 +102,7 @@ def test_first_command_with_feedforward_starts_bumpless(robot, centre_pose):
     assert deviation < 1e-12
     assert np.allclose(state.effort[:3], gravity[:3], rtol=1e-9)
     # Switching the same feedforward on later is the bump that the start avoids.
-    late = ServoPlant(robot)
+    late = ServoPlant(model)
     late.reset(q0)
     _hold(late, q0, 0.05)
     bump = 0.0
@@ -118,11 +112,11 @@ def test_first_command_with_feedforward_starts_bumpless(robot, centre_pose):
     assert bump > 1e-6
 
 
-def test_mass_mismatch_and_disturbance_change_the_holding_forces(robot, centre_pose):
+def test_mass_mismatch_and_disturbance_change_the_holding_forces(model, centre_pose):
     q0, r2, _ = centre_pose
-    G = OmprRobot(robot).dynamics.static_leg_forces(r2)
+    G = OmprRobot(model).dynamics.static_leg_forces(r2)
     d = np.array([20.0, -10.0, 5.0, 0.5, -0.3])
-    plant = ServoPlant(robot, PlantOptions(mass_scale=1.1, disturbance_force=d,
+    plant = ServoPlant(model, PlantOptions(mass_scale=1.1, disturbance_force=d,
                                            tool_pose=False))
     plant.reset(q0)
     _unload_drives(plant)
@@ -147,14 +141,14 @@ _FIELDS = ('position', 'velocity', 'true_position', 'true_velocity', 'effort', '
            'platform_position', 'tool_position', 'tool_velocity')
 
 
-def test_lockstep_determinism_same_seed_bitwise_identical(robot, centre_pose):
+def test_lockstep_determinism_same_seed_bitwise_identical(model, centre_pose):
     q0, _, _ = centre_pose
     options = dict(seed=7, position_noise_std=1e-7, velocity_noise_std=1e-5,
                    encoder_resolution=[1e-8, 1e-8, 1e-8, 1e-6, 1e-6],
                    disturbance_std=[5.0, 5.0, 5.0, 0.1, 0.1], disturbance_amplitude=2.0,
                    disturbance_frequency=0.5, mismatch_std=0.05)
-    a = ServoPlant(robot, PlantOptions(**options))
-    b = ServoPlant(robot, PlantOptions(**options))
+    a = ServoPlant(model, PlantOptions(**options))
+    b = ServoPlant(model, PlantOptions(**options))
     a.reset(q0)
     b.reset(q0)
     sa = _run(a, q0, 60)
@@ -169,17 +163,17 @@ def test_lockstep_determinism_same_seed_bitwise_identical(robot, centre_pose):
         for name in _FIELDS:
             assert np.array_equal(getattr(x, name), getattr(y, name)), name
     # another seed: other noise, other measured states
-    c = ServoPlant(robot, PlantOptions(**dict(options, seed=8)))
+    c = ServoPlant(model, PlantOptions(**dict(options, seed=8)))
     c.reset(q0)
     sd = _run(c, q0, 60)
     assert not np.array_equal(sa[-1].position, sd[-1].position)
     assert not np.array_equal(sa[-1].true_position, sd[-1].true_position)   # disturbances
 
 
-def test_noise_changes_only_the_measurement(robot, centre_pose):
+def test_noise_changes_only_the_measurement(model, centre_pose):
     q0, _, _ = centre_pose
-    clean = ServoPlant(robot, PlantOptions(tool_pose=False))
-    noisy = ServoPlant(robot, PlantOptions(seed=3, position_noise_std=1e-6,
+    clean = ServoPlant(model, PlantOptions(tool_pose=False))
+    noisy = ServoPlant(model, PlantOptions(seed=3, position_noise_std=1e-6,
                                            velocity_noise_std=1e-4, tool_pose=False))
     clean.reset(q0)
     noisy.reset(q0)
@@ -191,10 +185,10 @@ def test_noise_changes_only_the_measurement(robot, centre_pose):
     assert np.array_equal(s1[-1].position, s1[-1].true_position)
 
 
-def test_encoder_quantisation(robot, centre_pose):
+def test_encoder_quantisation(model, centre_pose):
     q0, _, _ = centre_pose
     res = np.array([1e-6, 2e-6, 5e-7, 1e-4, 1e-4])
-    plant = ServoPlant(robot, PlantOptions(encoder_resolution=res, tool_pose=False))
+    plant = ServoPlant(model, PlantOptions(encoder_resolution=res, tool_pose=False))
     previous = plant.reset(q0)
     for s in _run(plant, q0, 20):
         counts = s.position / res
@@ -207,9 +201,9 @@ def test_encoder_quantisation(robot, centre_pose):
         previous = s
 
 
-def test_bad_commands_are_refused_and_change_nothing(robot, centre_pose):
+def test_bad_commands_are_refused_and_change_nothing(model, centre_pose):
     q0, _, _ = centre_pose
-    plant = ServoPlant(robot, PlantOptions(tool_pose=False))
+    plant = ServoPlant(model, PlantOptions(tool_pose=False))
     plant.reset(q0)
     before = plant.bank().get_state()
     bad = q0.copy()
@@ -226,9 +220,9 @@ def test_bad_commands_are_refused_and_change_nothing(robot, centre_pose):
     assert np.array_equal(plant.bank().get_state(), before)
 
 
-def test_brake_stops_every_axis_under_the_current_limit(robot, centre_pose):
+def test_brake_stops_every_axis_under_the_current_limit(model, centre_pose):
     q0, _, _ = centre_pose
-    plant = ServoPlant(robot, PlantOptions(tool_pose=False))
+    plant = ServoPlant(model, PlantOptions(tool_pose=False))
     plant.reset(q0)
     v = np.array([0.05, -0.04, 0.03, 0.2, -0.2])
     for k in range(300):                                   # moving at v
@@ -255,9 +249,9 @@ def test_brake_stops_every_axis_under_the_current_limit(robot, centre_pose):
     assert np.max(np.abs(s.true_velocity[3:])) < 1e-5
 
 
-def test_hold_mode_command_brakes_for_that_period(robot, centre_pose):
+def test_hold_mode_command_brakes_for_that_period(model, centre_pose):
     q0, _, _ = centre_pose
-    plant = ServoPlant(robot, PlantOptions(tool_pose=False))
+    plant = ServoPlant(model, PlantOptions(tool_pose=False))
     plant.reset(q0)
     s = plant.step(PlantCommand(position_reference=q0 + 0.01, mode=MODE_HOLD))
     assert s.braking
@@ -266,9 +260,9 @@ def test_hold_mode_command_brakes_for_that_period(robot, centre_pose):
     assert not s.braking
 
 
-def test_tool_pose_is_the_forward_kinematics_of_the_true_state(robot, machine, centre_pose):
+def test_tool_pose_is_the_forward_kinematics_of_the_true_state(model, machine, centre_pose):
     q0, _, S = centre_pose
-    plant = ServoPlant(robot)
+    plant = ServoPlant(model)
     state = plant.reset(q0)
     assert np.allclose(state.tool_position, S, atol=1e-9)
     assert np.allclose(state.tool_axis, [0.0, 0.0, 1.0], atol=1e-9)
@@ -292,25 +286,25 @@ def test_tool_pose_is_the_forward_kinematics_of_the_true_state(robot, machine, c
                            atol=1e-3 * np.abs(w_mid).max())
 
 
-def test_step_fills_a_given_state_in_place(robot, centre_pose):
+def test_step_fills_a_given_state_in_place(model, centre_pose):
     q0, _, _ = centre_pose
-    plant = ServoPlant(robot, PlantOptions(tool_pose=False))
+    plant = ServoPlant(model, PlantOptions(tool_pose=False))
     plant.reset(q0)
     out = PlantState()
     result = plant.step(PlantCommand(position_reference=q0), out=out)
     assert result is out and out.step_index == 1
 
 
-def test_options_are_validated(robot):
+def test_options_are_validated(model):
     with pytest.raises(ValueError):
-        ServoPlant(robot, PlantOptions(inner_steps=0))
+        ServoPlant(model, PlantOptions(inner_steps=0))
     with pytest.raises(ValueError):
-        ServoPlant(robot, PlantOptions(position_noise_std=-1.0))
+        ServoPlant(model, PlantOptions(position_noise_std=-1.0))
     with pytest.raises(ValueError):
-        ServoPlant(robot, PlantOptions(dynamics_update='sometimes'))
+        ServoPlant(model, PlantOptions(dynamics_update='sometimes'))
     with pytest.raises(ValueError):
-        ServoPlant(robot, PlantOptions(encoder_resolution=[1e-6] * 4))
+        ServoPlant(model, PlantOptions(encoder_resolution=[1e-6] * 4))
     # the explicit Coulomb friction must be resolved by the inner step (P11)
     with pytest.raises(ValueError, match='too steep'):
-        ServoPlant(robot, PlantOptions(inner_steps=1))
-    ServoPlant(robot, PlantOptions(inner_steps=1, friction_velocity=5e-3))
+        ServoPlant(model, PlantOptions(inner_steps=1))
+    ServoPlant(model, PlantOptions(inner_steps=1, friction_velocity=5e-3))

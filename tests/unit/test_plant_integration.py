@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_kinematics.core.samples import TaskSamples
 from ompr_sim_plant.core.plant import PlantCommand, PlantOptions, ServoPlant
 from ompr_sim_plant.core.reference import ReferenceSolver
@@ -24,18 +23,13 @@ T_MOVE = 0.1
 
 
 @pytest.fixture(scope='module')
-def robot():
-    return load_robot()
-
-
-@pytest.fixture(scope='module')
-def q0(robot):
+def q0(model):
     task = TaskSamples(time=np.zeros(1), position=np.array([[0.0, 0.0, 1.097]]),
                        velocity=np.zeros((1, 3)), acceleration=np.zeros((1, 3)),
                        tangent=np.array([[1.0, 0, 0]]), normal=np.array([[0, 1.0, 0]]),
                        binormal=np.array([[0, 0, 1.0]]), curvature_radius=np.array([np.inf]),
                        surface_normal=np.array([[0, 0, 1.0]]))
-    return OmprRobot(robot).inverse_solution(task).position[0]
+    return OmprRobot(model).inverse_solution(task).position[0]
 
 
 def _commands(q0, T):
@@ -49,8 +43,8 @@ def _commands(q0, T):
     return out
 
 
-def _plant_run(robot, q0, **options):
-    plant = ServoPlant(robot, PlantOptions(tool_pose=False, **options))
+def _plant_run(model, q0, **options):
+    plant = ServoPlant(model, PlantOptions(tool_pose=False, **options))
     plant.reset(q0)
     commands = _commands(q0, plant.T)
     q = [plant.state.true_position.copy()]
@@ -63,8 +57,8 @@ def _plant_run(robot, q0, **options):
 
 
 @pytest.fixture(scope='module')
-def reference(robot, q0):
-    plant, commands, _, _ = _plant_run(robot, q0)
+def reference(model, q0):
+    plant, commands, _, _ = _plant_run(model, q0)
     plant.reset(q0)
     return ReferenceSolver(plant, rtol=1e-10, atol=1e-13).run(commands)
 
@@ -74,9 +68,9 @@ def _errors(q, qr):
     return d[:, :3].max(), d[:, 3:].max()
 
 
-def test_default_integration_error_against_solve_ivp(robot, q0, reference):
+def test_default_integration_error_against_solve_ivp(model, q0, reference):
     qr, vr = reference
-    plant, _, q, v = _plant_run(robot, q0)
+    plant, _, q, v = _plant_run(model, q0)
     assert plant.inner_steps == 5
     legs, heads = _errors(q, qr)
     assert legs <= 3e-8
@@ -88,11 +82,11 @@ def test_default_integration_error_against_solve_ivp(robot, q0, reference):
     assert np.abs(qr[-1] - q0 - MOVE)[3:].max() < 1e-3     # heads still creeping (Coulomb)
 
 
-def test_error_is_second_order_in_the_inner_step(robot, q0, reference):
+def test_error_is_second_order_in_the_inner_step(model, q0, reference):
     qr, _ = reference
-    e5 = _errors(_plant_run(robot, q0, inner_steps=5)[2], qr)
-    e10 = _errors(_plant_run(robot, q0, inner_steps=10)[2], qr)
-    e20 = _errors(_plant_run(robot, q0, inner_steps=20)[2], qr)
+    e5 = _errors(_plant_run(model, q0, inner_steps=5)[2], qr)
+    e10 = _errors(_plant_run(model, q0, inner_steps=10)[2], qr)
+    e20 = _errors(_plant_run(model, q0, inner_steps=20)[2], qr)
     assert e10[1] < e5[1] / 3.0 and e20[1] < e10[1] / 3.0          # heads: friction, h^2
     # legs: the coupling error falls as h^2 down to the floor of the dynamics frozen over
     # the period (~3.5e-9 m, see the next test)
@@ -100,11 +94,11 @@ def test_error_is_second_order_in_the_inner_step(robot, q0, reference):
     assert e20[0] <= 5e-9 and e20[1] <= 2e-8
 
 
-def test_dynamics_once_per_period_costs_little_accuracy(robot, q0, reference):
+def test_dynamics_once_per_period_costs_little_accuracy(model, q0, reference):
     qr, _ = reference
-    period = _errors(_plant_run(robot, q0, inner_steps=20)[2], qr)
-    inner = _errors(_plant_run(robot, q0, inner_steps=20, dynamics_update='inner')[2], qr)
-    every5 = _errors(_plant_run(robot, q0, inner_steps=5, dynamics_interval=5)[2], qr)
+    period = _errors(_plant_run(model, q0, inner_steps=20)[2], qr)
+    inner = _errors(_plant_run(model, q0, inner_steps=20, dynamics_update='inner')[2], qr)
+    every5 = _errors(_plant_run(model, q0, inner_steps=5, dynamics_interval=5)[2], qr)
     assert inner[0] <= period[0]
     assert period[0] <= 5e-9              # freezing M_q, C_q, G_q over 1 ms: a few nm at most
     assert every5[0] <= 5e-8              # over 5 ms (option dynamics_interval=5): 2.4e-8

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 from scipy import signal
+from support import LEG_LOAD_MASS, servo_axis, servo_loops
 
 from ompr_contour_ctrl.core import stability as st
 from ompr_contour_ctrl.core.controller import ContourController
@@ -19,27 +20,14 @@ from ompr_contour_ctrl.core.cross_coupling import CrossCouplingController
 from ompr_contour_ctrl.core.trajectories import build_trajectory
 from ompr_contour_ctrl.nodes import stability_report as cli
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_kinematics.core.servo_model import discretise
 from ompr_sim_plant.core.servo_bank import ServoBank
 
 T = 0.001
-LEG_LOAD = 250.0          # kg, a typical M_q(i, i)
 
 
 @pytest.fixture(scope='module')
-def model():
-    return load_robot()
-
-
-@pytest.fixture(scope='module')
-def config():
-    return load_controller_config()
-
-
-@pytest.fixture(scope='module')
-def references(model):
-    robot = OmprRobot(model)
+def references(robot):
     return {name: robot.inverse_solution(build_trajectory(name))
             for name in ('line', 'arc', 'spiral')}
 
@@ -65,48 +53,6 @@ def _robot_with(model, axis, **values):
     return dataclasses.replace(model, servo=tuple(servo))
 
 
-# -- an independent single-branch transfer function (nested loops of Fig. 8) -----------------
-
-def _series(*tfs):
-    num, den = np.array([1.0]), np.array([1.0])
-    for n, d in tfs:
-        num, den = np.polymul(num, n), np.polymul(den, d)
-    return num, den
-
-
-def _feedback(forward, back=((1.0,), (1.0,))):
-    fn, fd = forward
-    bn, bd = back
-    return np.polymul(fn, bd), np.polyadd(np.polymul(fd, bd), np.polymul(fn, bn))
-
-
-def _blocks(c, mass, viscous):
-    n = c.transmission
-    M = c.efficiency * c.J * n * n + mass
-    B = c.efficiency * c.B_1 * n * n + viscous
-    return dict(
-        G1=(np.array([c.K_pv * c.tau_v, c.K_pv]), np.array([c.tau_v, 0.0])),
-        G2=(np.array([c.K_pl * c.tau_l, c.K_pl]), np.array([c.tau_l, 0.0])),
-        G3=(np.array([c.K_w]), np.array([c.T_w, 1.0])),
-        G4=(np.array([1.0]), np.array([c.L, c.R])),
-        G5=(np.array([c.efficiency * n * c.K_T]), np.array([M, B])),
-        G6=(np.array([c.K_h]), np.array([c.T_h, 1.0])),
-        Ke=(np.array([c.K_e * n]), np.array([1.0])))
-
-
-def _nested(c, mass, viscous):
-    """(closed loop q/r, open position loop, open speed loop, open current loop)."""
-    g = _blocks(c, mass, viscous)
-    armature = _feedback(g['G4'], _series(g['G5'], g['Ke']))           # u_a -> i, back EMF
-    current_open = _series(g['G2'], g['G3'], armature, g['G6'])           # e_i -> i_f
-    current = _feedback(_series(g['G2'], g['G3'], armature), g['G6'])    # i_c -> i
-    speed_open = _series(g['G1'], current, g['G5'])                      # e_v -> v
-    speed = _feedback(speed_open)
-    integrator = (np.array([1.0]), np.array([1.0, 0.0]))
-    position_open = _series((np.array([c.K_p]), np.array([1.0])), speed, integrator)
-    return _feedback(position_open), position_open, speed_open, current_open
-
-
 def _cancel(tf, tol=1e-6):
     """Poles of tf left after cancelling the pole-zero pairs the nesting creates (the
     mechanical pole -B/M appears in both the armature loop's numerator and denominator)."""
@@ -121,16 +67,11 @@ def _cancel(tf, tol=1e-6):
     return np.array(kept)
 
 
-def _axis(model, name):
-    c = model.servo_by_name(name)
-    return c, (LEG_LOAD if name.startswith('ups') else c.load_inertia), c.viscous_friction
-
-
 @pytest.mark.parametrize('axis', ['ups1', 'head_phi'])
 def test_branch_poles_match_an_independent_transfer_function(model, axis):
-    c, mass, viscous = _axis(model, axis)
+    c, mass, viscous = servo_axis(model, axis)
     result = st.analyse_branch(c, mass, viscous, inner_step=T / 5)
-    closed, _, _, _ = _nested(c, mass, viscous)
+    closed, _, _, _ = servo_loops(c, mass, viscous)
     expected = _cancel(signal.TransferFunction(*closed))
     assert result.poles.size == expected.size == 7
     got = np.sort_complex(result.poles)
@@ -150,9 +91,9 @@ def test_branch_loop_margins_agree_with_scipy_freqresp(model, axis):
     """Each loop's crossover and margins, evaluated on the nested block diagram with
     scipy.signal.freqresp: |L(j w_c)| = 1, 180 - |arg L(j w_c)| = PM, |L(j w_pc)| = 1/GM at
     arg L = -180 deg."""
-    c, mass, viscous = _axis(model, axis)
+    c, mass, viscous = servo_axis(model, axis)
     result = st.analyse_branch(c, mass, viscous, inner_step=T / 5)
-    _, position, speed, current = _nested(c, mass, viscous)
+    _, position, speed, current = servo_loops(c, mass, viscous)
     for name, tf in (('position', position), ('speed', speed), ('current', current)):
         m = result.loops[name]
         _, h = signal.freqresp(signal.TransferFunction(*tf),
@@ -188,7 +129,7 @@ def test_siso_margins_textbook_loop():
 def test_branch_discrete_model_is_the_plants(model):
     """eig of the matrix the plant's ServoBank actually steps (identified column by column
     through its public step()) equal exp(p h) of the continuous poles."""
-    c, mass, viscous = _axis(model, 'ups1')
+    c, mass, viscous = servo_axis(model, 'ups1')
     h = T / 5
     result = st.analyse_branch(c, mass, viscous, inner_step=h)
     bank = ServoBank([c], mass, viscous, h)
@@ -419,7 +360,7 @@ def test_a_negative_damping_speed_loop_is_refused(model, config, references):
     with pytest.raises(st.StabilityError) as info:
         ContourController(bad, ref, config, 'pid', T)
     assert 'ups2' in str(info.value) and 'K_pv=-450' in str(info.value)
-    branch = st.analyse_branch(bad.servo[1], LEG_LOAD, 150.0,
+    branch = st.analyse_branch(bad.servo[1], LEG_LOAD_MASS, 150.0,
                                margins=False)
     assert not branch.stable and branch.slowest_pole.real > 0
     bad_head = _robot_with(model, 'head_phi', K_p=-50.0)

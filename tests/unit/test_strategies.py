@@ -29,14 +29,8 @@ from ompr_contour_ctrl.core.strategies.mpcc_qp import (LENGTH, NX, PROGRESS,
 from ompr_contour_ctrl.core.strategies.variable_gain import koren_lo_gains
 from ompr_contour_ctrl.core.trajectories import build_trajectory
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 
 T = 1e-3
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_robot()
 
 
 def test_registry_lists_builtins_then_baselines_and_names_the_known_ones():

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_kinematics.core.samples import TaskSamples
 from ompr_sim_plant.core.plant import PlantCommand, PlantOptions, ServoPlant
 
@@ -15,13 +14,8 @@ STIFFNESS = [3.0e7, 3.0e7, 3.0e7, 1.0e5, 1.0e5]      # N/m, N*m/rad
 
 
 @pytest.fixture(scope='module')
-def robot():
-    return load_robot()
-
-
-@pytest.fixture(scope='module')
-def machine(robot):
-    return OmprRobot(robot)
+def machine(model):
+    return OmprRobot(model)
 
 
 def _poses(machine, points):
@@ -43,7 +37,7 @@ def _hold(plant, q, seconds):
     return state
 
 
-def test_static_deflection_is_the_statics_over_the_stiffness(robot, machine):
+def test_static_deflection_is_the_statics_over_the_stiffness(model, machine):
     """At rest away from the calibration pose (the tool at the mirror centre, w = +Z), each
     axis is shorter by (F - F_cal) / k: F the static leg forces G_q of eq. (25) at the pose
     plus a constant load on the heads, F_cal the legs' G_q at the centre pose; the tool is
@@ -52,7 +46,7 @@ def test_static_deflection_is_the_statics_over_the_stiffness(robot, machine):
     G = machine.dynamics.static_leg_forces(r2)
     head_load = np.array([0.0, 0.0, 0.0, 1.5, -2.0])             # N*m, held by the heads
     options = PlantOptions(transmission_stiffness=STIFFNESS, disturbance_force=head_load)
-    plant = ServoPlant(robot, options)
+    plant = ServoPlant(model, options)
     assert np.allclose(plant.calibration_effort, np.r_[G[0], 0.0, 0.0], rtol=1e-12)
     plant.reset(q[1])
     state = _hold(plant, q[1], 1.5)
@@ -67,18 +61,18 @@ def test_static_deflection_is_the_statics_over_the_stiffness(robot, machine):
     rigid = machine.forward(q[1]).position
     assert np.linalg.norm(state.tool_position - rigid) > 1e-6
     # at the calibration pose, at rest, the rigid and the elastic machine agree
-    centre = ServoPlant(robot, PlantOptions(transmission_stiffness=STIFFNESS))
+    centre = ServoPlant(model, PlantOptions(transmission_stiffness=STIFFNESS))
     at_rest = centre.reset(q[0])
     assert np.allclose(at_rest.load_position, q[0], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize('fast', [False, True])
-def test_moving_tool_is_the_kinematics_of_the_deflected_axes(robot, machine, fast):
+def test_moving_tool_is_the_kinematics_of_the_deflected_axes(model, machine, fast):
     """While moving: every state's tool pose is the forward kinematics of
     q - (effort - F_cal) / k, and the twist its mean over the period (P19)."""
     q, _ = _poses(machine, [[0.0, 0.0, 1.097]])
     q0 = q[0]
-    plant = ServoPlant(robot, PlantOptions(transmission_stiffness=STIFFNESS), fast=fast)
+    plant = ServoPlant(model, PlantOptions(transmission_stiffness=STIFFNESS), fast=fast)
     previous = plant.reset(q0)
     amplitude = np.array([2e-3, -1.5e-3, 1e-3, 0.02, -0.01])
     calibration = plant.calibration_effort
@@ -97,9 +91,9 @@ def test_moving_tool_is_the_kinematics_of_the_deflected_axes(robot, machine, fas
         previous = state.copy()
 
 
-def test_compiled_and_numpy_steps_agree_with_an_elastic_transmission(robot, machine):
+def test_compiled_and_numpy_steps_agree_with_an_elastic_transmission(model, machine):
     q, _ = _poses(machine, [[0.05, 0.05, 1.097]])
-    plants = [ServoPlant(robot, PlantOptions(transmission_stiffness=STIFFNESS,
+    plants = [ServoPlant(model, PlantOptions(transmission_stiffness=STIFFNESS,
                                              command_latency=1), fast=f) for f in (False, True)]
     states = [[p.reset(q[0])] for p in plants]
     for k in range(60):
@@ -116,7 +110,7 @@ def test_compiled_and_numpy_steps_agree_with_an_elastic_transmission(robot, mach
             assert np.allclose(getattr(a, name), getattr(b, name), rtol=0, atol=tol), name
 
 
-def test_command_latency_applies_each_command_d_periods_later(robot, machine):
+def test_command_latency_applies_each_command_d_periods_later(model, machine):
     """A plant with command_latency d fed c_0, c_1, ... moves exactly as a plant without
     latency fed c_0 (d + 1 times), c_1, c_2, ...: the first command is held until d
     commands have arrived."""
@@ -125,8 +119,8 @@ def test_command_latency_applies_each_command_d_periods_later(robot, machine):
     commands = [PlantCommand(position_reference=q[0] + 2e-5 * k * np.array([1, -1, 1, 5, 5]),
                              velocity_feedforward=np.full(5, 0.02 if k else 0.0))
                 for k in range(80)]
-    late = ServoPlant(robot, PlantOptions(command_latency=d))
-    reference = ServoPlant(robot)
+    late = ServoPlant(model, PlantOptions(command_latency=d))
+    reference = ServoPlant(model)
     late.reset(q[0])
     reference.reset(q[0])
     fed = [commands[0]] * d + commands
@@ -136,13 +130,13 @@ def test_command_latency_applies_each_command_d_periods_later(robot, machine):
         assert np.array_equal(a.true_position, b.true_position), k
         assert np.array_equal(a.tool_position, b.tool_position), k
     with pytest.raises(ValueError, match='command_latency'):
-        ServoPlant(robot, PlantOptions(command_latency=-1))
+        ServoPlant(model, PlantOptions(command_latency=-1))
     with pytest.raises(ValueError, match='command_latency'):
-        ServoPlant(robot, PlantOptions(command_latency=1.5))
+        ServoPlant(model, PlantOptions(command_latency=1.5))
 
 
-def test_transmission_stiffness_is_validated(robot):
+def test_transmission_stiffness_is_validated(model):
     with pytest.raises(ValueError, match='transmission_stiffness'):
-        ServoPlant(robot, PlantOptions(transmission_stiffness=[-1.0, 1e7, 1e7, 1e5, 1e5]))
-    rigid = ServoPlant(robot)
+        ServoPlant(model, PlantOptions(transmission_stiffness=[-1.0, 1e7, 1e7, 1e5, 1e5]))
+    rigid = ServoPlant(model)
     assert not np.any(rigid.calibration_effort)

@@ -1,5 +1,8 @@
-"""One servo axis of Fig. 8 alone (rigid load, no robot): the exact discrete simulation
-against the continuous closed loop (scipy.signal), ramp lag theory, limits and braking.
+"""One servo axis of Fig. 8 alone (rigid load, no robot): the servo model of
+ompr_kinematics.core.servo_model (eq. 36, state space, exact discretisation) against the
+continuous closed loop built from the block diagram (support.servo_loops, scipy.signal),
+and the stepped axes of ompr_sim_plant.core.servo_bank (ServoBranch, ServoBank): ramp lag
+theory, limits and braking.
 
 Tolerances (assumption P5): for inputs held over the inner step the discretisation is exact,
 so a step response matches the continuous transfer function to rounding (stated: 1e-9 of
@@ -10,67 +13,20 @@ to 3e-9 m (the zero-mean sawtooth of amplitude v h / 2 is filtered by the ~10 Hz
 import numpy as np
 import pytest
 from scipy import signal
+from support import LEG_LOAD_MASS, servo_axis, servo_loops
 
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_kinematics.core.servo_model import (closed_loop_tf, continuous_matrices, discretise,
                                               discretise_foh)
 from ompr_sim_plant.core.servo_bank import ServoBank, ServoBranch
 
 H = 1e-4                  # inner step (1 ms / 10)
-LEG_LOAD_MASS = 250.0     # kg, a typical leg-space M_q(i, i) of the default robot
-
-
-@pytest.fixture(scope='module')
-def robot():
-    return load_robot()
-
-
-def _axis(robot, name):
-    c = robot.servo_by_name(name)
-    load = LEG_LOAD_MASS if name.startswith('ups') else c.load_inertia
-    return c, load, c.viscous_friction
-
-
-# -- an independent closed loop from the block diagram (nested feedback of Fig. 8) ----------
-
-def _series(*tfs):
-    num, den = np.array([1.0]), np.array([1.0])
-    for n, d in tfs:
-        num, den = np.polymul(num, n), np.polymul(den, d)
-    return num, den
-
-
-def _feedback(forward, back=((1.0,), (1.0,))):
-    """forward / (1 + forward * back), negative feedback."""
-    fn, fd = forward
-    bn, bd = back
-    return np.polymul(fn, bd), np.polyadd(np.polymul(fd, bd), np.polymul(fn, bn))
-
-
-def _nested_closed_loop(c, mass, viscous):
-    n = c.transmission
-    M = c.reflected_inertia + mass
-    B = c.reflected_damping + viscous
-    G1 = (np.array([c.K_pv * c.tau_v, c.K_pv]), np.array([c.tau_v, 0.0]))
-    G2 = (np.array([c.K_pl * c.tau_l, c.K_pl]), np.array([c.tau_l, 0.0]))
-    G3 = (np.array([c.K_w]), np.array([c.T_w, 1.0]))
-    G4 = (np.array([1.0]), np.array([c.L, c.R]))
-    G5 = (np.array([c.efficiency * n * c.K_T]), np.array([M, B]))   # current -> axis speed
-    G6 = (np.array([c.K_h]), np.array([c.T_h, 1.0]))
-    Ke = (np.array([c.K_e * n]), np.array([1.0]))
-    armature = _feedback(G4, _series(G5, Ke))                # u_a -> i with the back EMF
-    current = _feedback(_series(G2, G3, armature), G6)       # i_c -> i
-    speed = _feedback(_series(G1, current, G5))              # v_c -> v
-    position = _feedback(_series((np.array([c.K_p]), np.array([1.0])), speed,
-                                 (np.array([1.0]), np.array([1.0, 0.0]))))
-    return position
 
 
 @pytest.mark.parametrize('axis', ['ups1', 'head_psi'])
-def test_corrected_eq36_equals_nested_block_diagram(robot, axis):
-    c, mass, viscous = _axis(robot, axis)
+def test_corrected_eq36_equals_nested_block_diagram(model, axis):
+    c, mass, viscous = servo_axis(model, axis)
     num, den = closed_loop_tf(c, mass, viscous)
-    nn, nd = _nested_closed_loop(c, mass, viscous)
+    nn, nd = servo_loops(c, mass, viscous)[0]
     w = np.logspace(-1, 4.5, 400)
     _, h1 = signal.freqs(num, den, worN=w)
     _, h2 = signal.freqs(nn, nd, worN=w)
@@ -78,10 +34,10 @@ def test_corrected_eq36_equals_nested_block_diagram(robot, axis):
     assert abs(np.polyval(num, 0.0) / np.polyval(den, 0.0) - 1.0) < 1e-12    # DC gain 1
 
 
-def test_paper_eq36_signs_give_negative_dc_gain(robot):
+def test_paper_eq36_signs_give_negative_dc_gain(model):
     """Eq. (36) as printed: (1 - G2G3G4G6)(1 - G4G5Ke) s - G s - G Kp in the denominator
     gives q/r(0) = -1 (P1): the signs cannot be right, the corrected form has +1."""
-    c, mass, viscous = _axis(robot, 'ups1')
+    c, mass, viscous = servo_axis(model, 'ups1')
 
     def g(s):
         G1 = c.K_pv * (1 + 1 / (c.tau_v * s))
@@ -104,8 +60,8 @@ def test_paper_eq36_signs_give_negative_dc_gain(robot):
 
 
 @pytest.mark.parametrize('axis', ['ups1', 'head_phi'])
-def test_state_space_poles_equal_transfer_function_poles(robot, axis):
-    c, mass, viscous = _axis(robot, axis)
+def test_state_space_poles_equal_transfer_function_poles(model, axis):
+    c, mass, viscous = servo_axis(model, axis)
     A, _ = continuous_matrices(c, mass, viscous)
     _, den = closed_loop_tf(c, mass, viscous)
     assert np.allclose(np.sort_complex(np.linalg.eigvals(A)), np.sort_complex(np.roots(den)),
@@ -131,8 +87,8 @@ def _simulate(c, mass, viscous, t, reference, v_ff=None):
 
 
 @pytest.mark.parametrize('axis,step', [('ups1', 5e-4), ('ups3', -3e-4), ('head_psi', 0.01)])
-def test_step_response_matches_continuous_transfer_function(robot, axis, step):
-    c, mass, viscous = _axis(robot, axis)
+def test_step_response_matches_continuous_transfer_function(model, axis, step):
+    c, mass, viscous = servo_axis(model, axis)
     t = np.arange(0, 3001) * H                      # 0.3 s
     q, branch = _simulate(c, mass, viscous, t, np.full(t.size, step))
     assert branch.bank.saturation_count[0] == 0     # the linear regime
@@ -142,8 +98,8 @@ def test_step_response_matches_continuous_transfer_function(robot, axis, step):
     assert abs(q[-1] - step) < 1e-3 * abs(step)     # settled, no steady error
 
 
-def test_ramp_response_matches_continuous_and_lag_theory(robot):
-    c, mass, viscous = _axis(robot, 'ups2')
+def test_ramp_response_matches_continuous_and_lag_theory(model):
+    c, mass, viscous = servo_axis(model, 'ups2')
     v = 0.035                                        # m/s: the paper's line speed
     t = np.arange(0, 8001) * H                       # 0.8 s
     mid = v * (t + 0.5 * H)                          # the ramp at the inner-step midpoints
@@ -161,8 +117,8 @@ def test_ramp_response_matches_continuous_and_lag_theory(robot):
 
 # -- discretisation --------------------------------------------------------------------------
 
-def test_foh_discretisation_is_exact_for_a_ramp_input(robot):
-    c, mass, viscous = _axis(robot, 'ups1')
+def test_foh_discretisation_is_exact_for_a_ramp_input(model):
+    c, mass, viscous = servo_axis(model, 'ups1')
     A, B = continuous_matrices(c, mass, viscous)
     Phi, G0, G1 = discretise_foh(A, B, H)
     Phi2, G02 = discretise(A, B, H)
@@ -184,8 +140,8 @@ def test_foh_discretisation_is_exact_for_a_ramp_input(robot):
 
 # -- equilibrium, limits, brake --------------------------------------------------------------
 
-def test_reset_at_rest_holds_a_load_without_drift(robot):
-    c, mass, viscous = _axis(robot, 'ups1')
+def test_reset_at_rest_holds_a_load_without_drift(model):
+    c, mass, viscous = servo_axis(model, 'ups1')
     branch = ServoBranch(c, H, load_mass=mass, load_viscous=viscous)
     branch.reset(0.8, load_force=450.0)
     branch.step(0.8, F_ext=450.0, steps=10000)                 # 1 s
@@ -195,8 +151,8 @@ def test_reset_at_rest_holds_a_load_without_drift(robot):
     assert branch.current == pytest.approx(450.0 / c.force_constant, rel=1e-9)
 
 
-def test_current_limit_with_anti_windup(robot):
-    c, mass, viscous = _axis(robot, 'ups1')
+def test_current_limit_with_anti_windup(model):
+    c, mass, viscous = servo_axis(model, 'ups1')
     branch = ServoBranch(c, H, load_mass=mass, load_viscous=viscous)
     branch.reset(0.0)
     step = 0.05                                       # 50 mm: far beyond the linear range
@@ -220,8 +176,8 @@ def test_current_limit_with_anti_windup(robot):
     assert abs(positions[-1] - step) < 1e-9
 
 
-def test_overload_does_not_wind_up_the_integrator(robot):
-    c, mass, viscous = _axis(robot, 'ups1')
+def test_overload_does_not_wind_up_the_integrator(model):
+    c, mass, viscous = servo_axis(model, 'ups1')
     branch = ServoBranch(c, H, load_mass=mass, load_viscous=viscous)
     branch.reset(0.0)
     overload = 1.2 * c.force_constant * c.current_limit      # more than the motor can give
@@ -240,8 +196,8 @@ def test_overload_does_not_wind_up_the_integrator(robot):
     assert max(positions) < 0.5 * abs(pushed)                # no windup overshoot
 
 
-def test_voltage_limit_caps_the_speed(robot):
-    c, mass, viscous = _axis(robot, 'ups1')
+def test_voltage_limit_caps_the_speed(model):
+    c, mass, viscous = servo_axis(model, 'ups1')
     branch = ServoBranch(c, H, load_mass=mass, load_viscous=viscous)
     branch.reset(0.0)
     # ask for 2 m/s: the back EMF K_e n v alone would exceed the bus
@@ -258,8 +214,8 @@ def test_voltage_limit_caps_the_speed(robot):
     assert np.max(np.abs(voltages)) <= c.voltage_limit * (1 + 1e-9)
 
 
-def test_brake_stops_under_the_current_limit(robot):
-    c, mass, viscous = _axis(robot, 'ups1')
+def test_brake_stops_under_the_current_limit(model):
+    c, mass, viscous = servo_axis(model, 'ups1')
     branch = ServoBranch(c, H, load_mass=mass, load_viscous=viscous)
     branch.reset(0.0)
     v = 0.2
@@ -280,9 +236,9 @@ def test_brake_stops_under_the_current_limit(robot):
     assert t_stop == pytest.approx(M * v / (c.force_constant * c.current_limit), rel=0.25)
 
 
-def test_bank_equals_independent_branches(robot):
+def test_bank_equals_independent_branches(model):
     """The vectorised bank steps each axis exactly as a branch alone."""
-    cs = list(robot.servo)
+    cs = list(model.servo)
     masses = [LEG_LOAD_MASS] * 3 + [c.load_inertia for c in cs[3:]]
     visc = [c.viscous_friction for c in cs]
     bank = ServoBank(cs, masses, visc, H)
