@@ -5,11 +5,11 @@ a traceback, SIGINT with exit 0 and SIGTERM with exit 143 (ompr_kinematics.start
 Moments: `early` (the node's signal handling has just been installed, before its heavy
 imports: /proc shows SIGTERM caught), `importing` (0.3 s later: numpy, numba's kernels,
 rclpy, or constructing) and `waiting` (constructed: its start-up line was logged and it
-waits for its inputs; the plant with startup_timeout 0 waits forever). Before the fix a
-node ignored SIGINT until rclpy.init when its parent had it ignored (a background job of
-the run script: the plant and the controller ran on for 12 s), and one interrupted while
-importing printed a traceback. No timing assertion: the stop must come before a generous
-deadline (STOP_DEADLINE).
+waits for its inputs; the plant with startup_timeout 0 waits forever). What can go wrong:
+a node whose parent ignores SIGINT (a background job of the run script) ignores it too
+until rclpy.init, and a node interrupted while importing prints a traceback
+(docs/architecture.md "Signals and exit status"). No timing assertion: the stop must come
+before a generous deadline (STOP_DEADLINE).
 """
 
 import concurrent.futures

@@ -51,10 +51,10 @@ __all__ = ['LATCHED', 'STREAM', 'CLOCK_QOS', 'FAULT_QOS', 'DIAGNOSTICS_QOS',
 LATCHED = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
                      reliability=QoSReliabilityPolicy.RELIABLE,
                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-# The per-step streams: a reliable writer can only resend what its history still holds.
-# 1000 samples are 1 s at 1 kHz, 0.37 s at the 2700 steps/s of the composed lock-step
-# graph; with 100 (37 ms there, less than the 50 ms heartbeat of the loopback profile) a
-# recorder descheduled for a moment lost 226 messages in one of five benchmark runs.
+# The per-step streams: a reliable writer can only resend what its history still holds, so
+# the history must outlast a reader descheduled for a moment and several 50 ms heartbeats
+# of the loopback profile: 1000 samples are 1 s at 1 kHz, 0.37 s at the 2700 steps/s of
+# the composed lock-step graph (why 1000, not 100: docs/performance.md).
 STREAM = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
                     reliability=QoSReliabilityPolicy.RELIABLE,
                     durability=QoSDurabilityPolicy.VOLATILE)
@@ -86,9 +86,9 @@ def check_parameters(node, extra=()):
     Call it at the end of the node's __init__, once every parameter is declared. `extra`:
     names the node accepts without declaring them. Before raising, the node is destroyed
     (its publishers, subscriptions and timers): a node refused in a process that goes on,
-    such as a test, must not stay in the graph (a half-built plant or controller left
-    behind, with its latched subscriptions, stopped the next graph run of the same domain
-    from ever receiving its joint reference).
+    such as a test, must not stay in the graph, where its DDS participant and latched
+    subscriptions would take part in the next run of the same domain
+    (docs/performance.md, "Faults").
     """
     overrides = getattr(node, '_parameter_overrides', None) or {}
     declared = set(node._parameters) | set(extra)
