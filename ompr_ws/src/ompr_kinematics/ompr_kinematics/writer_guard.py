@@ -35,7 +35,7 @@ import threading
 import time
 
 __all__ = ['POLICIES', 'GRAPH_WRITERS', 'Writer', 'GuardedInput', 'GuardedSubscription',
-           'gid_text', 'rcl_take_serialized']
+           'GuardedNode', 'gid_text', 'rcl_take_serialized']
 
 POLICIES = ('reject', 'fault')
 # The graph's own publisher of each guarded topic (docs/architecture.md, topic table): a
@@ -500,3 +500,18 @@ class GuardedInput:
             if state.subscription is not None:
                 state.subscription.destroy()
                 state.subscription = None
+
+
+class GuardedNode:
+    """Mixin for a Node whose GuardedInput is `self.inputs`: destroy_node destroys the
+    inputs first (their last status, subscriptions and timers), then the node.
+
+        class MyNode(GuardedNode, Node): ...
+    """
+
+    def destroy_node(self):
+        inputs = getattr(self, 'inputs', None)
+        if inputs is not None:
+            inputs.destroy()
+            self.inputs = None
+        return super().destroy_node()

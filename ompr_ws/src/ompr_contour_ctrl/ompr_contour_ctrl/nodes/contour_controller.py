@@ -37,7 +37,7 @@ from ompr_kinematics.core.samples import control_period_ns
 from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM, check_parameters, run_node
 from ompr_kinematics.wire import STAMP_FIELDS, CdrError, JointStateReader, MessageImage
-from ompr_kinematics.writer_guard import POLICIES, GuardedInput
+from ompr_kinematics.writer_guard import POLICIES, GuardedInput, GuardedNode
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
 
 from ompr_contour_ctrl.core.controller import ContourController
@@ -84,7 +84,7 @@ _ERROR_FIELDS = {'error_frenet': 3, 'error_world': 3, 'magnitude': 1,
                  'compensation_world': 3, 'curvature_radius': 1}
 
 
-class ContourControllerNode(Node):
+class ContourControllerNode(GuardedNode, Node):
     """Thin adapter: parameters and messages in, ContourController.step, messages out."""
 
     def __init__(self, **kwargs):
@@ -134,12 +134,6 @@ class ContourControllerNode(Node):
         self.inputs.subscribe(JointState, JOINT_STATES, STREAM, self.on_raw_joint_state)
         self.get_logger().info('strategy %s, %g Hz, estimator %s, waiting for the joint '
                                'reference' % (strategy, rate, self.config.estimator))
-
-    def destroy_node(self):
-        if getattr(self, 'inputs', None) is not None:
-            self.inputs.destroy()
-            self.inputs = None
-        return super().destroy_node()
 
     # -- inputs -----------------------------------------------------------------------
     def on_foreign_writer(self, topic, writer):

@@ -60,7 +60,7 @@ from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
 from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros_common import LATCHED, check_parameters, run_node
 from ompr_kinematics.wire import CdrError, JointStateReader, read_contour_error_world
-from ompr_kinematics.writer_guard import GuardedInput
+from ompr_kinematics.writer_guard import GuardedInput, GuardedNode
 
 NODE_NAME = 'marker_publisher'
 NS = 1_000_000_000
@@ -100,7 +100,7 @@ _ERROR_MEMORY = 256           # contour errors kept for states that come after t
 _PENDING_TIMEOUT = 0.25       # s (wall) a due state waits for its contour error
 
 
-class MarkerPublisher(Node):
+class MarkerPublisher(GuardedNode, Node):
     """Publishes core.markers' scene of the joint states (module docstring).
 
     Raises ValueError / RobotConfigError for bad parameters (after destroying itself)."""
@@ -167,13 +167,6 @@ class MarkerPublisher(Node):
             self._recorder_wait = None
         self._state_subscription = self.inputs.subscribe(JointState, '/joint_states',
                                                          STATE_QOS, self._on_state)
-
-    def destroy_node(self):
-        inputs = getattr(self, 'inputs', None)
-        if inputs is not None:
-            inputs.destroy()
-            self.inputs = None
-        return super().destroy_node()
 
     def _on_foreign_writer(self, topic, writer):
         self.get_logger().warning(self.inputs.foreign_text(topic, writer))

@@ -41,7 +41,7 @@ from ..core.robot import OmprRobot, ReachabilityError
 from ..core.robot_model import RobotConfigError, load_robot
 from ..parameter_table import Param, ParameterTable, declare_table
 from ..ros_common import FAULT_QOS, LATCHED, check_parameters, run_node
-from ..writer_guard import POLICIES, GuardedInput
+from ..writer_guard import POLICIES, GuardedInput, GuardedNode
 
 TASK_TOPIC = '/ompr/task_reference'
 JOINT_TOPIC = '/ompr/joint_reference'
@@ -68,7 +68,7 @@ EXIT_REJECTED = 3
 FAULT_DELIVERY_TIMEOUT = 5.0   # s, for a fault reader to match before exiting
 
 
-class SerialInverseSolver(Node):
+class SerialInverseSolver(GuardedNode, Node):
     """Solves every task reference it receives (see the module docstring). With
     exit_on_reject, `done` turns true after a rejection (exit_code 3) and
     `deliver_pending()` delivers the fault before the process exits."""
@@ -93,13 +93,6 @@ class SerialInverseSolver(Node):
         self.inputs.subscribe(TaskReference, TASK_TOPIC, LATCHED, self._on_raw_task)
         self.get_logger().info('robot %s (%s), method %s; waiting for %s' % (
             self.robot.model.name, self.robot.model.source, self.method, TASK_TOPIC))
-
-    def destroy_node(self):
-        inputs = getattr(self, 'inputs', None)
-        if inputs is not None:
-            inputs.destroy()
-            self.inputs = None
-        return super().destroy_node()
 
     def _on_foreign_writer(self, topic, writer):
         text = self.inputs.foreign_text(topic, writer)
