@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .frames import cross, skew, world_to_fixed_vector
 from .parallel import ParallelModule
@@ -50,7 +51,17 @@ def _mv(A, x):
 
 
 class ParallelDynamics:
-    def __init__(self, robot, parallel=None):
+    """Rigid-body dynamics of the 3UPS+UP module (eqs. 25-27; module docstring).
+
+    Parameters
+    ----------
+    robot : RobotModel
+        Inertia (masses, centres of mass, inertia tensors, gravity in world) and geometry.
+    parallel : ParallelModule, optional
+        The kinematics to share (default: a new ParallelModule(robot)).
+    """
+
+    def __init__(self, robot, parallel: Optional[ParallelModule] = None):
         self.robot = robot
         self.parallel = parallel if parallel is not None else ParallelModule(robot)
         inertia = robot.inertia
@@ -178,15 +189,46 @@ class ParallelDynamics:
         return a[0] if single else a
 
     # ------------------------------------------------------------------ public
-    def task_space_terms(self, r2, r2dot):
-        """(M, C, G) in task space: M r2ddot + C r2dot + G = J^T tau (virtual power)."""
+    def task_space_terms(self, r2: ArrayLike, r2dot: ArrayLike):
+        """(M, C, G) in task space: M r2ddot + C r2dot + G = J^T tau (virtual power).
+
+        Parameters
+        ----------
+        r2 : array_like, (3,) or (N, 3)
+            O2 in the fixed frame O1-X1Y1Z1, m.
+        r2dot : array_like, (3,) or (N, 3)
+            dr2/dt, m/s (fixed frame).
+
+        Returns
+        -------
+        M, C : ndarray, (3, 3) or (N, 3, 3)
+            Inertia (kg) and Coriolis/centrifugal (kg/s) matrices in r2.
+        G : ndarray, (3,) or (N, 3)
+            Generalised gravity force, N.
+        """
         r, single = self._batch(r2)
         v, _ = self._batch(r2dot)
         _, _, M, C, G = self._task(r, v)
         return self._out(M, single), self._out(C, single), self._out(G, single)
 
-    def leg_space_terms(self, r2, r2dot):
-        """Eq. (25): (M_q, C_q, G_q) with tau = M_q Lddot + C_q Ldot + G_q exactly."""
+    def leg_space_terms(self, r2: ArrayLike, r2dot: ArrayLike):
+        """Eq. (25): (M_q, C_q, G_q) with tau = M_q Lddot + C_q Ldot + G_q exactly:
+        M_q = J^-T M J^-1, C_q = J^-T (C - M J^-1 Jdot) J^-1, G_q = J^-T G.
+
+        Parameters
+        ----------
+        r2 : array_like, (3,) or (N, 3)
+            O2 in the fixed frame O1-X1Y1Z1, m.
+        r2dot : array_like, (3,) or (N, 3)
+            dr2/dt, m/s (fixed frame).
+
+        Returns
+        -------
+        M_q, C_q : ndarray, (3, 3) or (N, 3, 3)
+            Leg-space inertia (kg) and Coriolis (kg/s) matrices.
+        G_q : ndarray, (3,) or (N, 3)
+            Leg forces that balance gravity, N.
+        """
         r, single = self._batch(r2)
         v, _ = self._batch(r2dot)
         g, k, M, C, G = self._task(r, v)
@@ -200,8 +242,23 @@ class ParallelDynamics:
         return self._out(M_q, single), self._out(C_q, single), self._out(G_q, single)
 
     @staticmethod
-    def split(M_q, C_q, Ldot=None, Lddot=None) -> LegSpaceSplit:
-        """Eq. (26): diagonal (own joint) and off-diagonal (coupling) parts."""
+    def split(M_q: ArrayLike, C_q: ArrayLike, Ldot: Optional[ArrayLike] = None,
+              Lddot: Optional[ArrayLike] = None) -> LegSpaceSplit:
+        """Eq. (26): diagonal (own joint) and off-diagonal (coupling) parts.
+
+        Parameters
+        ----------
+        M_q, C_q : array_like, (..., 3, 3)
+            Of leg_space_terms.
+        Ldot, Lddot : array_like, (..., 3), optional
+            Leg velocities (m/s) and accelerations (m/s^2): with both, the forces of eq. 27.
+
+        Returns
+        -------
+        LegSpaceSplit
+            M_own, M_coupling, C_own, C_coupling; with Ldot and Lddot also inertia_force,
+            coriolis_force, coupling_force (N).
+        """
         M_q = np.asarray(M_q, float)
         C_q = np.asarray(C_q, float)
         eye = np.eye(3, dtype=bool)
@@ -217,8 +274,23 @@ class ParallelDynamics:
                              inertia_force=_mv(M_own, Lddot), coriolis_force=_mv(C_own, Ldot),
                              coupling_force=_mv(M_co, Lddot) + _mv(C_co, Ldot))
 
-    def inverse_dynamics(self, r2, r2dot, r2ddot):
-        """Leg forces tau (N) to follow r2(t): J^T tau = M r2ddot + C r2dot + G."""
+    def inverse_dynamics(self, r2: ArrayLike, r2dot: ArrayLike, r2ddot: ArrayLike) -> np.ndarray:
+        """Leg forces tau (N) to follow r2(t): J^T tau = M r2ddot + C r2dot + G.
+
+        Parameters
+        ----------
+        r2 : array_like, (3,) or (N, 3)
+            O2 in the fixed frame O1-X1Y1Z1, m.
+        r2dot : array_like, (3,) or (N, 3)
+            dr2/dt, m/s (fixed frame).
+        r2ddot : array_like, (3,) or (N, 3)
+            d^2 r2/dt^2, m/s^2 (fixed frame).
+
+        Returns
+        -------
+        ndarray, (3,) or (N, 3)
+            tau, N, positive pushing the platform out along e_i.
+        """
         r, single = self._batch(r2)
         v, _ = self._batch(r2dot)
         a, _ = self._batch(r2ddot)
@@ -227,8 +299,26 @@ class ParallelDynamics:
         return self._out(np.linalg.solve(g.J.transpose(0, 2, 1), rhs[:, :, None])[:, :, 0],
                          single)
 
-    def forward_dynamics(self, r2, r2dot, tau):
-        """(r2ddot, Lddot) under leg forces tau (N, 3)."""
+    def forward_dynamics(self, r2: ArrayLike, r2dot: ArrayLike, tau: ArrayLike):
+        """(r2ddot, Lddot) under leg forces tau: M r2ddot = J^T tau - C r2dot - G, Lddot =
+        J r2ddot + Jdot r2dot.
+
+        Parameters
+        ----------
+        r2 : array_like, (3,) or (N, 3)
+            O2 in the fixed frame O1-X1Y1Z1, m.
+        r2dot : array_like, (3,) or (N, 3)
+            dr2/dt, m/s (fixed frame).
+        tau : array_like, (3,) or (N, 3)
+            Leg forces, N.
+
+        Returns
+        -------
+        r2ddot : ndarray, (3,) or (N, 3)
+            m/s^2, fixed frame.
+        Lddot : ndarray, (3,) or (N, 3)
+            Leg accelerations, m/s^2.
+        """
         r, single = self._batch(r2)
         v, _ = self._batch(r2dot)
         t, _ = self._batch(tau)
@@ -238,7 +328,7 @@ class ParallelDynamics:
         Lddot = _mv(g.J, a) + _mv(k['J_dot'], v)
         return self._out(a, single), self._out(Lddot, single)
 
-    def static_leg_forces(self, r2):
+    def static_leg_forces(self, r2: ArrayLike) -> np.ndarray:
         """G_q = J^-T G: the leg forces holding the module at rest (+ = pushing out)."""
         r, single = self._batch(r2)
         pm = self.parallel
@@ -248,7 +338,8 @@ class ParallelDynamics:
         return self._out(np.linalg.solve(g.J.transpose(0, 2, 1), G[:, :, None])[:, :, 0],
                          single)
 
-    def kinetic_energy(self, r2, r2dot):
+    def kinetic_energy(self, r2: ArrayLike, r2dot: ArrayLike) -> np.ndarray:
+        """Kinetic energy of the module's bodies, J: () or (N,)."""
         r, single = self._batch(r2)
         v, _ = self._batch(r2dot)
         pm = self.parallel
@@ -261,7 +352,8 @@ class ParallelDynamics:
                    + np.einsum('nbi,nbij,nbj->n', w, I, w))
         return self._out(T, single)
 
-    def potential_energy(self, r2):
+    def potential_energy(self, r2: ArrayLike) -> np.ndarray:
+        """Gravitational potential energy of the module's bodies, J (zero at O1): () or (N,)."""
         r, single = self._batch(r2)
         p = self.parallel._com_positions(self.parallel._geo(r, with_jacobian=False))
         return self._out(-np.einsum('nbi,bi->n', p, self._mg), single)

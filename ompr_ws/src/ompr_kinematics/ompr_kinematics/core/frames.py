@@ -14,31 +14,47 @@ API (stable):
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 def _frames(frames):
     return getattr(frames, 'frames', frames)
 
 
-def fixed_to_world(p_fixed, frames):
-    """Eq. (1): a point in O1-X1Y1Z1 -> the world frame O-XYZ."""
+def fixed_to_world(p_fixed: ArrayLike, frames) -> np.ndarray:
+    """Eq. (1): a point in O1-X1Y1Z1 -> the world frame O-XYZ, P = q1 + R_O_O1 P1.
+
+    Parameters
+    ----------
+    p_fixed : array_like, (..., 3)
+        P1, m, fixed frame.
+    frames : RobotModel or its `frames`
+        q1 = fixed_platform_origin (m, world) and R_O_O1.
+
+    Returns
+    -------
+    ndarray, (..., 3)
+        P, m, world.
+    """
     f = _frames(frames)
     return np.asarray(p_fixed, float) @ f.R_O_O1.T + f.fixed_platform_origin
 
 
-def world_to_fixed(p_world, frames):
-    """Inverse of eq. (1): a world point -> the fixed frame O1-X1Y1Z1."""
+def world_to_fixed(p_world: ArrayLike, frames) -> np.ndarray:
+    """Inverse of eq. (1): a world point P (..., 3) m -> P1 = R_O_O1^T (P - q1) (..., 3) m
+    in the fixed frame O1-X1Y1Z1 (`frames` as for fixed_to_world)."""
     f = _frames(frames)
     return (np.asarray(p_world, float) - f.fixed_platform_origin) @ f.R_O_O1
 
 
-def fixed_to_world_vector(v_fixed, frames):
-    """A free vector (direction, velocity, acceleration) fixed frame -> world."""
+def fixed_to_world_vector(v_fixed: ArrayLike, frames) -> np.ndarray:
+    """A free vector (direction, velocity, acceleration) (..., 3), fixed frame -> world:
+    R_O_O1 v (rotation only, units kept)."""
     return np.asarray(v_fixed, float) @ _frames(frames).R_O_O1.T
 
 
-def world_to_fixed_vector(v_world, frames):
-    """A free vector world -> fixed frame."""
+def world_to_fixed_vector(v_world: ArrayLike, frames) -> np.ndarray:
+    """A free vector (..., 3), world -> fixed frame: R_O_O1^T v (rotation only)."""
     return np.asarray(v_world, float) @ _frames(frames).R_O_O1
 
 
@@ -55,15 +71,18 @@ def _rot(angle, axis):
     return out
 
 
-def rot_x(angle):
+def rot_x(angle: ArrayLike) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) about x by `angle` (rad, any shape ...)."""
     return _rot(angle, 0)
 
 
-def rot_y(angle):
+def rot_y(angle: ArrayLike) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) about y by `angle` (rad, any shape ...)."""
     return _rot(angle, 1)
 
 
-def rot_z(angle):
+def rot_z(angle: ArrayLike) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) about z by `angle` (rad, any shape ...)."""
     return _rot(angle, 2)
 
 
@@ -75,7 +94,7 @@ for _k in range(3):
 _SKEW_BASIS.setflags(write=False)
 
 
-def skew(v):
+def skew(v: ArrayLike) -> np.ndarray:
     """[v]x of (..., 3) vectors: skew(a) @ b == np.cross(a, b). Exact (entries +-v_k, 0)."""
     v = np.asarray(v, float)
     return (v @ _SKEW_BASIS).reshape(v.shape + (3,))
@@ -85,7 +104,7 @@ _P = np.array([1, 2, 0])
 _Q = np.array([2, 0, 1])
 
 
-def cross(a, b):
+def cross(a: ArrayLike, b: ArrayLike) -> np.ndarray:
     """a x b over the last axis of (..., 3) arrays, broadcasting (fast for any size)."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
@@ -94,9 +113,10 @@ def cross(a, b):
     return a[..., _P] * b[..., _Q] - a[..., _Q] * b[..., _P]
 
 
-def quaternion_from_matrix(R):
-    """Unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method), w >= 0.
-    Used for every recorded pose (plant node, batch bags); plain floats (it runs per step)."""
+def quaternion_from_matrix(R: ArrayLike) -> np.ndarray:
+    """Unit quaternion (x, y, z, w), shape (4,), of a rotation matrix R (3, 3) (Shepperd's
+    method), w >= 0. Used for every recorded pose (plant node, batch bags); plain floats
+    (it runs per step)."""
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, dtype=float).tolist()
     t = m00 + m11 + m22
     if t > 0.0:

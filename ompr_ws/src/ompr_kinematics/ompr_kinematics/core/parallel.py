@@ -26,11 +26,12 @@ API (stable):
 All vectors in the fixed frame O1-X1Y1Z1. Unbatched (3,) input gives unbatched output.
 """
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .frames import cross, skew
 
@@ -105,7 +106,17 @@ class _Geo:
 class ParallelModule:
     """Kinematics of the 3UPS+UP module. The platform turns with the UP chain's U joint at
     O1: first about X1 by alpha, then about the rotated y by beta: R_p = Rx(alpha) Ry(beta),
-    so z2 = e_L (K2)."""
+    so z2 = e_L (K2).
+
+    Task coordinates r2: O2 in the fixed frame O1-X1Y1Z1 (m); every method takes one
+    sample (3,) or N samples (N, 3) and returns arrays without / with the leading N axis.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        parallel.fixed_hinges U_i, platform_hinges u_i (m), d1, and the leg limits (the
+        home pose, start of forward's Newton iteration).
+    """
 
     body_names = BODY_NAMES
 
@@ -292,8 +303,20 @@ class ParallelModule:
         return a[0] if single else a
 
     # ------------------------------------------------------------------ position level
-    def inverse(self, r2) -> ParallelPose:
-        """Eqs. (11)-(13): leg lengths, L2, e_L, the platform rotation and leg directions."""
+    def inverse(self, r2: ArrayLike) -> ParallelPose:
+        """Eqs. (11)-(13): leg lengths, L2, e_L, the platform rotation and leg directions.
+
+        Parameters
+        ----------
+        r2 : array_like, (3,) or (N, 3)
+            O2 in the fixed frame, m.
+
+        Returns
+        -------
+        ParallelPose
+            legs l_i (m), up_length L2 (m), e_L, R_p, leg_directions e_i, hinge_vectors
+            r_ui (m), platform_angles (alpha, beta) rad; fixed frame.
+        """
         r, single = self._batch(r2)
         g = self._geo(r, with_jacobian=False)
         alpha = np.arctan2(-g.y, g.z)
@@ -303,22 +326,42 @@ class ParallelModule:
                             leg_directions=o(g.E), hinge_vectors=o(g.ru),
                             platform_angles=o(np.stack([alpha, beta], axis=-1)))
 
-    def leg_lengths(self, r2):
+    def leg_lengths(self, r2: ArrayLike) -> np.ndarray:
+        """Eq. (12): leg lengths l_i (m), (3,) or (N, 3), at r2 (m, fixed frame)."""
         r, single = self._batch(r2)
         return self._out(self._geo(r, with_jacobian=False).l, single)
 
-    def platform_rotation(self, r2):
+    def platform_rotation(self, r2: ArrayLike) -> np.ndarray:
+        """R_p = Rx(alpha) Ry(beta) (fixed frame), (3, 3) or (N, 3, 3), at r2 (m)."""
         r, single = self._batch(r2)
         return self._out(self._geo(r, with_jacobian=False).R, single)
 
-    def forward(self, legs, r2_guess=None, tol=1e-12, max_iterations=30, step_tol=1e-7):
+    def forward(self, legs: ArrayLike, r2_guess: Optional[ArrayLike] = None, tol: float = 1e-12,
+                max_iterations: int = 30, step_tol: float = 1e-7) -> np.ndarray:
         """r2 from leg lengths by Newton iteration on eq. (12) with the exact J.
 
         `r2_guess` (a warm start, e.g. the previous sample) defaults to the home pose.
         Converged when every leg residual is below `tol` (m), or right after a Newton step
         no larger than `step_tol` (m): quadratic convergence then leaves an error of the
         order of step_tol^2 / l (1e-14 m), so no further evaluation is spent on it.
-        Raises ForwardKinematicsError(iterations, residual) otherwise."""
+        Raises ForwardKinematicsError(iterations, residual) otherwise.
+
+        Parameters
+        ----------
+        legs : array_like, (3,) or (N, 3)
+            Leg lengths, m.
+        r2_guess : array_like, (3,) or (N, 3), optional
+            Start of the iteration, m, fixed frame (default home_r2).
+        tol, step_tol : float
+            Leg residual and Newton step at convergence, m.
+        max_iterations : int
+            Newton steps at most.
+
+        Returns
+        -------
+        ndarray, (3,) or (N, 3)
+            r2, m, fixed frame.
+        """
         target, single = self._batch(legs)
         if single:
             guess = self.home_r2 if r2_guess is None else np.asarray(r2_guess, float)
@@ -343,8 +386,10 @@ class ParallelModule:
                 return self._out(r, single)
         raise ForwardKinematicsError(iteration, residual, target)
 
-    def task_state(self, legs, legs_dot, r2_guess=None):
-        """(r2, r2dot) from leg lengths and rates: forward kinematics, then J^-1 Ldot."""
+    def task_state(self, legs: ArrayLike, legs_dot: ArrayLike,
+                   r2_guess: Optional[ArrayLike] = None):
+        """(r2, r2dot) from leg lengths (m) and rates (m/s): forward kinematics, then
+        r2dot = J^-1 Ldot (eq. 18); m and m/s, fixed frame."""
         r2 = self.forward(legs, r2_guess)
         r, single = self._batch(r2)
         ld, _ = self._batch(legs_dot)
@@ -353,15 +398,18 @@ class ParallelModule:
                                                single)
 
     # ------------------------------------------------------------------ Jacobians
-    def jacobian(self, r2):
-        """Exact J (eq. 18): Ldot = J r2dot, rows e_i^T + (r_ui x e_i)^T W."""
+    def jacobian(self, r2: ArrayLike) -> np.ndarray:
+        """Exact J (eq. 18): Ldot = J r2dot, rows e_i^T + (r_ui x e_i)^T W.
+
+        r2 (3,) or (N, 3), m, fixed frame; returns J (3, 3) or (N, 3, 3), dimensionless
+        (m of leg per m of O2 displacement)."""
         r2 = np.asarray(r2, float)
         if r2.shape == (3,):
             return np.array(self._scalar_legs_jacobian(*r2.tolist())[1])
         r, single = self._batch(r2)
         return self._out(self._geo(r).J, single)
 
-    def paper_jacobian(self, r2):
+    def paper_jacobian(self, r2: ArrayLike) -> np.ndarray:
         """J as written in eqs. (18) and (37): rows e_i^T - (e_i . e_L) r_ui^T / L2, which
         assumes the platform does not spin about e_L (eq. 15)."""
         r, single = self._batch(r2)
@@ -369,7 +417,9 @@ class ParallelModule:
         k = _mv(g.E, g.e) / g.L[:, None]
         return self._out(g.E - k[:, :, None] * g.ru, single)
 
-    def jacobian_dot(self, r2, r2dot):
+    def jacobian_dot(self, r2: ArrayLike, r2dot: ArrayLike) -> np.ndarray:
+        """dJ/dt (1/s), (3, 3) or (N, 3, 3), at r2 (m) moving at r2dot (m/s), fixed frame:
+        Lddot = J r2ddot + Jdot r2dot."""
         r, single = self._batch(r2)
         v, _ = self._batch(r2dot)
         return self._out(self._rates(self._geo(r), v)['J_dot'], single)

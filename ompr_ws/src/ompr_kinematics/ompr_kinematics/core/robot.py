@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import jets
 from .frames import rot_x, rot_z, skew
@@ -96,6 +97,15 @@ class ToolVelocity:
 
 
 class OmprRobot:
+    """The whole machine: inverse solution, forward kinematics and Jacobians.
+
+    Parameters
+    ----------
+    robot_model : RobotModel, optional
+        Geometry, limits and servo constants (default: load_robot(), the package's
+        config/ompr_robot.yaml).
+    """
+
     def __init__(self, robot_model: Optional[RobotModel] = None):
         self.model = robot_model if robot_model is not None else load_robot()
         self.parallel = ParallelModule(self.model)
@@ -140,8 +150,8 @@ class OmprRobot:
         wdd = np.gradient(wd, task.time, axis=0, edge_order=2)
         return jets.Jet(w, wd, wdd)
 
-    def inverse_solution(self, task: TaskSamples, surface=None, method='closed_form',
-                         check=True) -> JointSamples:
+    def inverse_solution(self, task: TaskSamples, surface=None, method: str = 'closed_form',
+                         check: bool = True) -> JointSamples:
         """Joint-space reference of the 5 axes for a task reference (eqs. 2-13, 18).
 
         Velocities and accelerations are propagated exactly from the task's velocity and
@@ -150,7 +160,32 @@ class OmprRobot:
         sampled normals). `method='search'` takes O3 from the paper's numerical search for
         the positions; the search gives no rates, so those of O3 come from the closed form
         (and the rest of the chain is differentiated at the searched pose). With `check` every
-        sample is checked against the limits (ReachabilityError names the first bad one)."""
+        sample is checked against the limits (ReachabilityError names the first bad one).
+
+        Parameters
+        ----------
+        task : TaskSamples
+            Tool point S (m), its velocity and acceleration, the Frenet frame and the
+            surface normal w, world frame, N samples.
+        surface : dict or surface object, optional
+            The surface model giving w and its rates (ompr_kinematics.core.surface).
+        method : {'closed_form', 'search'}
+            How O3 is found (eq. 6 closed form, or eqs. 7-8's numerical search).
+        check : bool
+            Check every sample against the limits (check_reachable).
+
+        Returns
+        -------
+        JointSamples
+            position, velocity, acceleration (N, 5) in AXIS_NAMES order (legs m, m/s,
+            m/s^2; heads rad, rad/s, rad/s^2), platform_position r2 (N, 3) m (fixed frame),
+            up_length L2 (N,) m, jacobian_condition cond(J) (N,), task.
+
+        Raises
+        ------
+        ReachabilityError
+            A sample O3 cannot be found for, or beyond a limit (check).
+        """
         S = np.asarray(task.position, float)
         n = S.shape[0]
         time = np.asarray(task.time, float)
@@ -206,9 +241,15 @@ class OmprRobot:
             self.check_reachable(joints)
         return joints
 
-    def check_reachable(self, joints: JointSamples):
+    def check_reachable(self, joints: JointSamples) -> None:
         """Raise ReachabilityError for the first sample beyond a limit (strokes, UP length,
-        head ranges, cond(J), non-finite values)."""
+        head ranges, cond(J), non-finite values).
+
+        Parameters
+        ----------
+        joints : JointSamples
+            The joint reference (its task gives the tool point named in the error).
+        """
         lim = self.model.limits
         q = joints.position
         checks = [('non-finite joint value', ~np.all(np.isfinite(q), axis=1), None, None, '')]
@@ -265,9 +306,29 @@ class OmprRobot:
             return r2[None]
         return self.parallel.forward(legs, r2_guess)
 
-    def forward(self, q, r2_guess=None) -> ToolPose:
-        """Tool pose from the 5 axis positions: parallel forward kinematics (Newton), then the
-        serial forward kinematics."""
+    def forward(self, q: ArrayLike, r2_guess: Optional[ArrayLike] = None) -> ToolPose:
+        """Tool pose from the 5 axis positions: parallel forward kinematics (Newton, eqs.
+        11-13), then the serial forward kinematics (eqs. 2-5).
+
+        Parameters
+        ----------
+        q : array_like, (5,) or (N, 5)
+            Axis positions in AXIS_NAMES order: leg lengths (m), head_psi, head_phi (rad).
+        r2_guess : array_like, (3,) or (N, 3), optional
+            Start of the Newton iteration, O2 in the fixed frame (m); default the previous
+            single-sample solution, else the home pose.
+
+        Returns
+        -------
+        ToolPose
+            S, w, R_4, O3, O4 in world; r2, R_p in the fixed frame; L2 (m). Arrays with a
+            leading N axis, or none for a single q.
+
+        Raises
+        ------
+        ForwardKinematicsError
+            The Newton iteration did not converge.
+        """
         q, single = self._split(q)
         if single:
             return self._single(q[0], None, r2_guess)[0]
@@ -281,8 +342,24 @@ class OmprRobot:
                         O3=o(O3), O4=o(pose.O4), platform_position=o(r2),
                         platform_rotation=o(g.R), up_length=o(g.L))
 
-    def tool_velocity(self, q, qdot, r2_guess=None) -> ToolVelocity:
-        """dS/dt, dw/dt and the spindle angular velocity (world) from axis rates."""
+    def tool_velocity(self, q: ArrayLike, qdot: ArrayLike,
+                      r2_guess: Optional[ArrayLike] = None) -> ToolVelocity:
+        """dS/dt, dw/dt and the spindle angular velocity (world) from axis rates: r2dot =
+        J^-1 Ldot (eq. 18), then the serial chain's rates.
+
+        Parameters
+        ----------
+        q, qdot : array_like, (5,) or (N, 5)
+            Axis positions (m, rad) and rates (m/s, rad/s), AXIS_NAMES order.
+        r2_guess : array_like, optional
+            As for forward.
+
+        Returns
+        -------
+        ToolVelocity
+            velocity dS/dt (m/s), normal_rate dw/dt (1/s), angular_velocity of the spindle
+            frame (rad/s), all world; platform_velocity dr2/dt (m/s, fixed frame).
+        """
         q, single = self._split(q)
         qd = np.asarray(qdot, float)
         if single and qd.ndim == 1:
@@ -353,9 +430,22 @@ class OmprRobot:
         J_S = np.eye(3) + (self.d1 / g.L)[:, None, None] * Pe - skew(h) @ g.W
         return g, J_S
 
-    def error_jacobian(self, q, r2_guess=None):
+    def error_jacobian(self, q: ArrayLike, r2_guess: Optional[ArrayLike] = None) -> np.ndarray:
         """J_e: leg length change per tool point displacement (world), heads held:
-        dL = J J_S^-1 R0^T dS (the exact version of eq. 37's J_e, used by eqs. 37, 43)."""
+        dL = J J_S^-1 R0^T dS (the exact version of eq. 37's J_e, used by eqs. 37, 43).
+
+        Parameters
+        ----------
+        q : array_like, (5,) or (N, 5)
+            Axis positions (m, rad), AXIS_NAMES order.
+        r2_guess : array_like, optional
+            As for forward.
+
+        Returns
+        -------
+        ndarray, (3, 3) or (N, 3, 3)
+            J_e (m of leg per m of tool displacement, dimensionless).
+        """
         q, single = self._split(q)
         if single:
             return self._error_jacobian_single(q[0], r2_guess)
@@ -393,15 +483,18 @@ class OmprRobot:
                for j in range(3)] for i in range(3)]
         return np.array(JJ) @ self._R0T
 
-    def platform_error_jacobian(self, q, r2_guess=None, world=False):
-        """The exact J of the platform: dL per displacement of O2 (fixed frame, or world)."""
+    def platform_error_jacobian(self, q: ArrayLike, r2_guess: Optional[ArrayLike] = None,
+                                world: bool = False) -> np.ndarray:
+        """The exact J of the platform (eq. 18): dL per displacement of O2, (3, 3) or
+        (N, 3, 3); O2 in the fixed frame, or in world with `world`."""
         q, single = self._split(q)
         r2 = self._platform(q[:, :3], r2_guess, single)
         J = self.parallel._geo(r2).J
         J = J @ self.R0.T if world else J
         return J[0] if single else J
 
-    def paper_error_jacobian(self, q, r2_guess=None, world=False):
+    def paper_error_jacobian(self, q: ArrayLike, r2_guess: Optional[ArrayLike] = None,
+                             world: bool = False) -> np.ndarray:
         """Eq. (37)'s matrix literally: rows e_i^T - (e_i . e_L) r_ui^T / L2 (O2 displacement
         in the fixed frame, or world); ignores the U joint's twist (K3)."""
         q, single = self._split(q)

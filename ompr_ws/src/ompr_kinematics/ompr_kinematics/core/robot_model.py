@@ -19,9 +19,10 @@ Frames: world O-XYZ (Z down), fixed O1-X1Y1Z1 (eq. 1), platform O2-x2y2z2.
 import copy
 import dataclasses
 import math
+import os
 import pathlib
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Optional, Tuple, Union
 
 import numpy as np
 import yaml
@@ -237,8 +238,26 @@ def default_robot_file() -> pathlib.Path:
                                pathlib.Path(__file__).resolve().parents[2])
 
 
-def load_robot(path=None) -> RobotModel:
-    """Load and validate a robot description (YAML). Raises RobotConfigError."""
+def load_robot(path: Union[str, os.PathLike, None] = None) -> RobotModel:
+    """Load and validate a robot description (YAML, as config/ompr_robot.yaml).
+
+    Parameters
+    ----------
+    path : str or path-like, optional
+        The YAML file (default: default_robot_file(), the package's config/ompr_robot.yaml).
+
+    Returns
+    -------
+    RobotModel
+        Frozen: frames, parallel and serial geometry (m), limits, inertia (kg, kg m^2),
+        servo constants per axis (SI units), `source` the file read.
+
+    Raises
+    ------
+    RobotConfigError
+        The file cannot be read, is not YAML, or a key is missing or out of range; the
+        message names the file, the key and the reason.
+    """
     path = pathlib.Path(path) if path is not None else default_robot_file()
     try:
         text = path.read_text()
@@ -251,8 +270,9 @@ def load_robot(path=None) -> RobotModel:
     return robot_from_dict(data, source=str(path))
 
 
-def robot_from_dict(data, source='<dict>') -> RobotModel:
-    """Validate a parsed description (the YAML's top-level mapping)."""
+def robot_from_dict(data: dict, source: str = '<dict>') -> RobotModel:
+    """Validate a parsed description (the YAML's top-level mapping) into a RobotModel;
+    RobotConfigError names `source`, the key and the reason."""
     check = _Checker(source)
     check.mapping(data, '', ('format_version', 'name', 'frames', 'parallel', 'serial',
                              'limits', 'inertia', 'servo'))

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .frames import rot_x, rot_z
 from .parallel import u_joint_rotation
@@ -85,6 +86,15 @@ def _unit(v, what):
 
 
 class SerialWrist:
+    """The 2-DOF wrist of a robot model (module docstring); world frame O-XYZ, metres,
+    radians; every method takes one sample (3,) or N samples (N, 3).
+
+    Parameters
+    ----------
+    robot : RobotModel
+        d2 (O3 -> O4), tool_length (O4 -> S), search_step, O1 and R_O_O1, the head_psi range.
+    """
+
     def __init__(self, robot):
         self.robot = robot
         self.d2 = float(robot.serial.d2)
@@ -100,9 +110,25 @@ class SerialWrist:
         return (a[None], True) if a.ndim == 1 else (a, False)
 
     # ------------------------------------------------------------------ eqs. (3)-(5)
-    def tool_posture(self, tangent, normal):
+    def tool_posture(self, tangent: ArrayLike, normal: ArrayLike) -> np.ndarray:
         """Eq. (4) with A4: R_d = [u v w], w the unit normal, u the unit tangent (projected
-        into the plane normal to w), v = w x u."""
+        into the plane normal to w), v = w x u.
+
+        Parameters
+        ----------
+        tangent, normal : array_like, (3,) or (N, 3)
+            Path tangent and surface normal w (any length), world.
+
+        Returns
+        -------
+        ndarray, (3, 3) or (N, 3, 3)
+            R_d, columns u, v, w in world.
+
+        Raises
+        ------
+        SerialWristError
+            A zero normal, or a tangent zero or parallel to w.
+        """
         t, single = self._batch(tangent)
         w = _unit(self._batch(normal)[0], 'the surface normal w')
         t = t - w * _dot(t, w)[:, None]
@@ -115,8 +141,9 @@ class SerialWrist:
         R = np.stack([u, _cross(w, u), w], axis=-1)
         return R[0] if single else R
 
-    def tool_center(self, S, w):
-        """Eq. (5): O4 = S - R_d q2 with q2 = (0, 0, tool_length) (A7)."""
+    def tool_center(self, S: ArrayLike, w: ArrayLike) -> np.ndarray:
+        """Eq. (5): O4 = S - R_d q2 with q2 = (0, 0, tool_length) (A7): the tool centre O4
+        (m, world) of the tool point S (m, world) and the unit spindle axis w."""
         return np.asarray(S, float) - self.tool_length * np.asarray(w, float)
 
     # ------------------------------------------------------------------ O3 (eqs. 6-8)
@@ -130,8 +157,12 @@ class SerialWrist:
                                    'the O3 circle is equally far from O1 (unreachable O3)', k)
         return p, n
 
-    def o3_closed_form(self, O4, w):
-        """The circle point closest to O1: O3 = O4 + d2 unit(P_w (O1 - O4)), P_w = E - w w^T."""
+    def o3_closed_form(self, O4: ArrayLike, w: ArrayLike) -> np.ndarray:
+        """The circle point closest to O1: O3 = O4 + d2 unit(P_w (O1 - O4)), P_w = E - w w^T.
+
+        O4 (m) and w, (3,) or (N, 3), world; returns O3 (m, world) of the same shape.
+        Raises SerialWristError when O4 - O1 is parallel to w (every circle point is as
+        far from O1)."""
         O4, single = self._batch(O4)
         w = _unit(self._batch(w)[0], 'the spindle axis w')
         p, n = self._projection(O4, w)
@@ -146,12 +177,28 @@ class SerialWrist:
         lam1 = _unit(_cross(w, E1), 'w x E1')
         return lam1, _cross(w, lam1)
 
-    def o3_search(self, O4, w, step=None, chunk_elements=2_000_000):
+    def o3_search(self, O4: ArrayLike, w: ArrayLike, step: Optional[float] = None,
+                  chunk_elements: int = 2_000_000) -> np.ndarray:
         """The paper's numerical search (eqs. 7-8, A5): the scattered circle points
         O4 + d2 (lambda1 cos k sigma + lambda2 sin k sigma), k sigma in [0, 2 pi), and the one
         nearest O1. The squared distance of every point is evaluated as
         |O4 - O1|^2 + d2^2 + 2 d2 (cos . lambda1 + sin . lambda2) . (O4 - O1), which is the
-        same number without building the points."""
+        same number without building the points.
+
+        Parameters
+        ----------
+        O4, w : array_like, (3,) or (N, 3)
+            Tool centre (m) and spindle axis, world.
+        step : float, optional
+            sigma, rad in (0, pi) (default the model's serial.search_step).
+        chunk_elements : int
+            Scores evaluated at once (memory bound of the search).
+
+        Returns
+        -------
+        ndarray, (3,) or (N, 3)
+            O3, m, world: the circle point nearest O1 among the scattered ones.
+        """
         O4, single = self._batch(O4)
         w = _unit(self._batch(w)[0], 'the spindle axis w')
         self._projection(O4, w)                       # same singular cases as the closed form
@@ -179,9 +226,11 @@ class SerialWrist:
         r3 = (np.asarray(O3, float) - self.O1) @ self.R0
         return self.R0 @ u_joint_rotation(r3)
 
-    def head_angles(self, O3, O4, w):
+    def head_angles(self, O3: ArrayLike, O4: ArrayLike, w: ArrayLike):
         """(psi, phi) of A6/K1. phi: eq. (9) signed about x3 = unit(arm x w); psi: eq. (10),
-        the signed angle from x2 to x3 about z2, wrapped into [psi_min, psi_min + 2 pi)."""
+        the signed angle from x2 to x3 about z2, wrapped into [psi_min, psi_min + 2 pi).
+
+        O3, O4 (m) and w, (3,) or (N, 3), world; returns psi, phi in rad (floats or (N,))."""
         O3, single = self._batch(O3)
         O4 = self._batch(O4)[0]
         w = _unit(self._batch(w)[0], 'the spindle axis w')
@@ -202,8 +251,24 @@ class SerialWrist:
         return self.psi_min + np.mod(np.asarray(psi, float) - self.psi_min, _TWO_PI)
 
     # ------------------------------------------------------------------ whole inverse / forward
-    def inverse(self, S, w, tangent=None, method='closed_form', step=None) -> WristSolution:
-        """Eqs. (2)-(10): O4, O3, the platform rotation it implies, psi and phi."""
+    def inverse(self, S: ArrayLike, w: ArrayLike, tangent: Optional[ArrayLike] = None,
+                method: str = 'closed_form', step: Optional[float] = None) -> WristSolution:
+        """Eqs. (2)-(10): O4, O3, the platform rotation it implies, psi and phi.
+
+        Parameters
+        ----------
+        S, w : array_like, (3,) or (N, 3)
+            Tool point (m) and surface normal, world.
+        tangent : array_like, optional
+            Path tangent: with it R_d (eq. 4) is computed too.
+        method : {'closed_form', 'search'}
+            How O3 is found (o3_closed_form, or o3_search with `step`).
+
+        Returns
+        -------
+        WristSolution
+            O4, O3 (m, world), psi, phi (rad), R_p (platform rotation, world axes), R_d.
+        """
         S, single = self._batch(S)
         w = _unit(self._batch(w)[0], 'the surface normal w')
         R_d = None if tangent is None else self.tool_posture(self._batch(tangent)[0], w)
@@ -220,9 +285,24 @@ class SerialWrist:
         return WristSolution(O4=o(O4), O3=o(O3), psi=o(psi), phi=o(phi), R_p=o(R_p),
                              R_d=None if R_d is None else o(R_d))
 
-    def forward(self, R_p, O3, psi, phi) -> WristPose:
+    def forward(self, R_p: ArrayLike, O3: ArrayLike, psi: ArrayLike, phi: ArrayLike) -> WristPose:
         """Serial forward kinematics: R_4 = R_p Rz(psi) Rx(phi - pi/2), O4 = O3 + d2 y4,
-        w = z4, S = O4 + tool_length w (eq. 5). R_p in world axes, O3 in world."""
+        w = z4, S = O4 + tool_length w (eq. 5).
+
+        Parameters
+        ----------
+        R_p : array_like, (3, 3) or (N, 3, 3)
+            Platform rotation in world axes (R_O_O1 @ R_p of the fixed frame).
+        O3 : array_like, (3,) or (N, 3)
+            m, world.
+        psi, phi : float or array_like (N,)
+            Head angles, rad.
+
+        Returns
+        -------
+        WristPose
+            O4, S (m, world), w, R_4 (world).
+        """
         R_p = np.asarray(R_p, float)
         single = R_p.ndim == 2
         R_p = R_p[None] if single else R_p
