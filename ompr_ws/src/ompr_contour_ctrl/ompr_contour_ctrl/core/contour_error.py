@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 ESTIMATORS = ('tangential', 'osculating_circle', 'exact')
 
@@ -117,15 +118,37 @@ def _finish(estimator, eps_frenet, t, n, b, surface_normal):
                                 np.linalg.norm(eps_world, axis=-1), in_plane)
 
 
-def estimate(actual, reference, tangent, normal, binormal, curvature_radius,
-             estimator='osculating_circle', path=None, reference_parameter=None,
-             window=None, surface_normal=None) -> ContourErrorEstimate:
-    """Contour error of actual points (N, 3) against reference samples (N, 3) with their
-    Frenet frames (N, 3 each) and rho (N,), world frame.
+def estimate(actual: ArrayLike, reference: ArrayLike, tangent: ArrayLike, normal: ArrayLike,
+             binormal: ArrayLike, curvature_radius: ArrayLike,
+             estimator: str = 'osculating_circle', path=None,
+             reference_parameter: Optional[ArrayLike] = None, window: Optional[float] = None,
+             surface_normal: Optional[ArrayLike] = None) -> ContourErrorEstimate:
+    """Contour error of actual points against reference samples with their Frenet frames,
+    world frame: E_F = R_F^T (A - D) (eq. 33), then the estimator's eps (eq. 35/39).
 
-    estimator 'exact' needs `path` (a trajectories.Path); with `reference_parameter` (the
-    native parameters of the reference samples) and `window` (m) the nearest point is
-    searched within `window` of arc length of the reference (else globally).
+    Parameters
+    ----------
+    actual, reference : array_like, (N, 3)
+        Actual tool points A and reference points D, m, world.
+    tangent, normal, binormal : array_like, (N, 3)
+        The reference's Frenet frame R_F = [t n b] (eqs. 30-32), world.
+    curvature_radius : array_like, (N,)
+        rho, m (inf on straight segments).
+    estimator : {'osculating_circle', 'tangential', 'exact'}
+        Eq. (35)/(39) on the osculating circle, the tangent line, or the nearest point of
+        the exact path.
+    path : trajectories.Path, optional
+        Needed by 'exact'.
+    reference_parameter : array_like, (N,), optional
+        With `window` (m): the nearest point is searched within `window` of arc length of
+        the reference's native parameter (else globally).
+    surface_normal : array_like, (N, 3) or (3,), optional
+        w: gives the in-plane magnitude (A9).
+
+    Returns
+    -------
+    ContourErrorEstimate
+        error_frenet, error_world (N, 3) m, magnitude (N,) m, in_plane_magnitude.
     """
     actual = np.atleast_2d(np.asarray(actual, dtype=float))
     reference = np.atleast_2d(np.asarray(reference, dtype=float))
@@ -149,8 +172,10 @@ def estimate(actual, reference, tangent, normal, binormal, curvature_radius,
     return _finish(estimator, eps_frenet, t, n, b, surface_normal)
 
 
-def estimate_samples(actual, samples, estimator='osculating_circle', path=None, window=None):
-    """`estimate` against a TaskSamples reference (actual (N, 3) aligned with samples)."""
+def estimate_samples(actual: ArrayLike, samples, estimator: str = 'osculating_circle',
+                     path=None, window: Optional[float] = None) -> ContourErrorEstimate:
+    """`estimate` against a TaskSamples reference: actual (N, 3) m, world, sample k against
+    reference sample k; its surface normals give the in-plane magnitude."""
     u = None
     if estimator == 'exact' and window is not None and path is not None:
         u = path.nearest(samples.position).parameter

@@ -18,8 +18,10 @@ updates in place (tests/unit/test_fast_paths.py compares both paths).
 
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ompr_kinematics.core.jit import HAVE_JIT, kernel
 from ompr_kinematics.core.robot import OmprRobot
@@ -226,21 +228,37 @@ class ContourController:
     """Fig. 7 for one reference, with any registered strategy: `step(k, q, qdot)` ->
     ControlOutput.
 
-    robot_model: the (nominal) RobotModel; reference: JointSamples with its TaskSamples;
-    config: ControllerConfig; strategy: a registered strategy name (strategies.registry:
-    'pid' | 'ccc' | 'ff_ccc' | 'ff_ccc_ilc' of Fig. 7 and ilc.py, the published baselines,
-    other packages' entry points); control_period in s.
-    check_stability: run the strategy's model-based start-up check (Strategy.check_stability;
-    for Fig. 7 stability.check_gains at a few reference samples; raises StabilityError, a
-    ValueError). check_convergence (default: check_stability): a learning strategy's
-    convergence condition (ilc.check_convergence; LearningConvergenceError, a ValueError).
-    fast: None (default) steps the Fig. 7 strategies on the compiled kernel when numba is
-    installed, True on the kernel anyway (plain Python without numba: slow, for tests),
-    False on the reference path (generic_period). Other strategies run generic_period.
+    Parameters
+    ----------
+    robot_model : RobotModel
+        The (nominal) robot the controller believes in.
+    reference : JointSamples
+        The joint reference, with its TaskSamples (the Frenet frames) as `task`.
+    config : ControllerConfig
+        Gains, estimator and the strategies' settings (controller_gains.yaml).
+    strategy : str
+        A registered strategy name (strategies.registry: 'pid' | 'ccc' | 'ff_ccc' |
+        'ff_ccc_ilc' of Fig. 7 and ilc.py, the published baselines, other packages' entry
+        points).
+    control_period : float
+        T, s.
+    check_stability : bool
+        Run the strategy's model-based start-up check (Strategy.check_stability; for
+        Fig. 7 stability.check_gains at a few reference samples; raises StabilityError, a
+        ValueError).
+    fast : bool, optional
+        None (default) steps the Fig. 7 strategies on the compiled kernel when numba is
+        installed, True on the kernel anyway (plain Python without numba: slow, for
+        tests), False on the reference path (generic_period). Other strategies run
+        generic_period.
+    check_convergence : bool, optional
+        A learning strategy's convergence condition (ilc.check_convergence;
+        LearningConvergenceError, a ValueError); default check_stability.
     """
 
-    def __init__(self, robot_model, reference, config, strategy, control_period,
-                 check_stability=True, fast=None, check_convergence=None):
+    def __init__(self, robot_model, reference, config, strategy: str, control_period: float,
+                 check_stability: bool = True, fast: Optional[bool] = None,
+                 check_convergence: Optional[bool] = None):
         if reference.task is None:
             raise ValueError('the joint reference carries no task reference (Frenet frames)')
         self.model = robot_model
@@ -387,13 +405,32 @@ class ContourController:
         _step_kernel(0.0, j.start_position.copy(), self._coefficients, self._values, cf, ci,
                      *self._scratch3, True, np.empty(_OUT_SIZE))
 
-    def step(self, k, q_measured, qdot_measured):
+    def step(self, k: int, q_measured: ArrayLike, qdot_measured: ArrayLike) -> ControlOutput:
         """Control period k (t = k T): measured joint state in, command + contour error out
-        (the strategy's Strategy.run_period). A strategy that raises or gives a
-        non-finite command raises StrategyFault naming it and the step."""
+        (the strategy's Strategy.run_period).
+
+        Parameters
+        ----------
+        k : int
+            Step index, t = k T.
+        q_measured, qdot_measured : array_like, (5,)
+            Measured axis positions (m, rad) and velocities (m/s, rad/s), AXIS_NAMES order.
+
+        Returns
+        -------
+        ControlOutput
+            The command of the 5 axes (q_ref, compensation u_q of eq. 43, velocity and
+            torque feedforward) and the contour error eps (eqs. 37-39) in (t, n, b) and
+            world (m), with the reference's curvature radius (m).
+
+        Raises
+        ------
+        StrategyFault
+            The strategy raised or gave a non-finite command (naming it and the step).
+        """
         return self.implementation.run_period(self, k, q_measured, qdot_measured)
 
-    def step_into(self, k, q_measured, out):
+    def step_into(self, k: int, q_measured: np.ndarray, out: np.ndarray) -> float:
         """step() on the compiled kernel without a ControlOutput (the batch loop): its
         vectors go into `out` (float64, C order, OUTPUT_IMAGE layout: 35 values), the
         curvature radius (m) is returned. Needs `fast` and no learning (else TypeError);

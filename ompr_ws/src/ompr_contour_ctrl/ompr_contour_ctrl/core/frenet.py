@@ -26,8 +26,10 @@ this gives b = +Z = w everywhere.
 """
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 STRAIGHT_CURVATURE = 1e-6
 """1/m. Below this curvature (rho above 1000 km) a sample counts as straight."""
@@ -63,8 +65,9 @@ def _cross(a, b):
                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=-1)
 
 
-def curvature(d1, d2):
-    """kappa = |C' x C''| / |C'|^3 (eq. 31) for derivatives in any regular parameter."""
+def curvature(d1: ArrayLike, d2: ArrayLike) -> np.ndarray:
+    """kappa = |C' x C''| / |C'|^3 (eq. 31) for derivatives in any regular parameter:
+    d1 = C' (N, 3), d2 = C'' (N, 3) in m per unit of the parameter; returns kappa (N,) 1/m."""
     d1 = np.atleast_2d(np.asarray(d1, dtype=float))
     d2 = np.atleast_2d(np.asarray(d2, dtype=float))
     speed = np.linalg.norm(d1, axis=-1)
@@ -96,11 +99,30 @@ def _held_sign(sign, curved):
     return sign[last]
 
 
-def frenet_frames(d1, d2, surface_normal=None, straight_curvature=STRAIGHT_CURVATURE):
+def frenet_frames(d1: ArrayLike, d2: ArrayLike, surface_normal: Optional[ArrayLike] = None,
+                  straight_curvature: float = STRAIGHT_CURVATURE) -> FrenetFrames:
     """Frenet frames (eqs. 30-32) from C' and C'' (N, 3) in any regular parameter.
 
-    `surface_normal` (N, 3) defines the straight-sample normal (default +Z, the flat
-    mirror's w). Samples are taken in path order for the orientation hold.
+    Parameters
+    ----------
+    d1, d2 : array_like, (N, 3)
+        C' and C'' of the path, world, in path order (for the orientation hold).
+    surface_normal : array_like, (N, 3) or (3,), optional
+        w, defines the normal of straight samples: +-unit(w x t), the side held from the
+        previous curved sample (default +Z, the flat mirror's w).
+    straight_curvature : float
+        kappa (1/m) below which a sample counts as straight.
+
+    Returns
+    -------
+    FrenetFrames
+        t, n, b (N, 3) world; curvature kappa (N,) 1/m (0 when straight); curvature_radius
+        rho (N,) m (inf when straight).
+
+    Raises
+    ------
+    ValueError
+        The path is not regular (zero or non-finite |C'|).
     """
     d1 = np.atleast_2d(np.asarray(d1, dtype=float))
     d2 = np.atleast_2d(np.asarray(d2, dtype=float))
@@ -134,7 +156,8 @@ def frenet_frames(d1, d2, surface_normal=None, straight_curvature=STRAIGHT_CURVA
     return FrenetFrames(t, n, b, kappa, rho)
 
 
-def frenet_frames_numeric(points, surface_normal=None, straight_curvature=STRAIGHT_CURVATURE):
+def frenet_frames_numeric(points: ArrayLike, surface_normal: Optional[ArrayLike] = None,
+                          straight_curvature: float = STRAIGHT_CURVATURE) -> FrenetFrames:
     """Frenet frames of a sampled curve (N >= 3 points in path order, any regular
     sampling) by second-order finite differences: for measured or recorded data that has
     no analytic derivatives. Accuracy O(h^2) in the sample spacing h."""
@@ -146,13 +169,14 @@ def frenet_frames_numeric(points, surface_normal=None, straight_curvature=STRAIG
     return frenet_frames(d1, d2, surface_normal, straight_curvature)
 
 
-def rotation_matrices(t, n, b):
+def rotation_matrices(t: ArrayLike, n: ArrayLike, b: ArrayLike) -> np.ndarray:
     """R_F = [t n b] (eq. 33), (N, 3, 3) with the frame vectors as columns."""
     return np.stack([np.asarray(t), np.asarray(n), np.asarray(b)], axis=-1)
 
 
-def check_frames(frames: FrenetFrames, atol=1e-9):
-    """Largest deviation from orthonormal and right-handed ([t n b] in SO(3))."""
+def check_frames(frames: FrenetFrames) -> float:
+    """Largest deviation from orthonormal and right-handed ([t n b] in SO(3)): the largest
+    |R_F^T R_F - E| entry and |det R_F - 1|, dimensionless."""
     r = frames.rotation_matrices()
     gram = np.einsum('nji,njk->nik', r, r) - np.eye(3)
     det = np.linalg.det(r) - 1.0
@@ -161,14 +185,14 @@ def check_frames(frames: FrenetFrames, atol=1e-9):
 
 # Closed forms for checks and documentation -------------------------------------------
 
-def archimedean_curvature(a, theta):
+def archimedean_curvature(a: float, theta: ArrayLike) -> np.ndarray:
     """kappa of the Archimedean spiral r = a theta at polar angle theta (rad):
     kappa = (2 + theta^2) / (a (1 + theta^2)^(3/2))."""
     theta = np.asarray(theta, dtype=float)
     return (2.0 + theta ** 2) / (a * (1.0 + theta ** 2) ** 1.5)
 
 
-def archimedean_length(a, theta):
+def archimedean_length(a: float, theta: ArrayLike) -> np.ndarray:
     """Arc length of r = a theta from 0 to theta: a/2 (theta sqrt(1+theta^2) + asinh theta)."""
     theta = np.asarray(theta, dtype=float)
     return 0.5 * a * (theta * np.sqrt(1.0 + theta ** 2) + np.arcsinh(theta))
