@@ -34,16 +34,10 @@ def _tool(capsys, *args):
 
 
 @pytest.fixture(scope='module')
-def short_bag(tmp_path_factory):
-    """A batch run's bag: the arc, 0.5 s of reference (+ 0.5 s settle), ff_ccc."""
-    from ompr_experiments.cli.batch import batch_parameters
-    from ompr_experiments.core.batch import run_batch_parameters
-    from ompr_experiments.core.batch_bag import write_bag
-    out = tmp_path_factory.mktemp('bags') / 'arc_short'
-    data, extras = run_batch_parameters(batch_parameters('arc', 'ff_ccc', str(out),
-                                                         duration=0.5), full=True)
-    write_bag(data, extras, str(out), chunk_size=64 * 1024)   # several chunks (repair)
-    return out
+def short_bag(arc_batch_bag):
+    """A batch run's bag (conftest: the arc, 0.5 s + 0.5 s settle, ff_ccc, several chunks
+    for repair); read-only: a test that changes it works on a copy."""
+    return arc_batch_bag[0]
 
 
 # ------------------------------------------------------------------------- export
@@ -172,9 +166,9 @@ def test_a_complete_run_has_no_warning_and_a_cut_one_is_incomplete(short_bag):
 
 
 def test_report_warns_on_a_killed_then_repaired_recording(short_bag, tmp_path, capsys):
-    bag = tmp_path / 'arc_short'
+    bag = tmp_path / short_bag.name
     shutil.copytree(short_bag, bag)
-    mcap = bag / 'arc_short_0.mcap'
+    mcap = bag / ('%s_0.mcap' % short_bag.name)
     size = mcap.stat().st_size
     with open(mcap, 'r+b') as stream:                   # what SIGKILL of the recorder leaves
         stream.truncate(int(size * 0.6))

@@ -46,6 +46,7 @@ import dataclasses
 import math
 from collections import namedtuple
 from dataclasses import dataclass
+from typing import Tuple
 
 import numpy as np
 from scipy.linalg import expm
@@ -204,7 +205,7 @@ def _pi_stage(A, B, error_x, error_u, gain, tau, integrator, limited, limit_inpu
 
 def continuous_matrices(c: ServoAxisParams, load_mass: float, load_viscous: float,
                         current_limited: bool = False, voltage_limited: bool = False,
-                        brake: bool = False):
+                        brake: bool = False) -> Tuple[np.ndarray, np.ndarray]:
     """State-space matrices of one axis, linear or at a limit: dx/dt = A x + B u.
 
     The loop equations of the module doc, linear in x (STATE_NAMES) and u (INPUT_NAMES):
@@ -263,7 +264,8 @@ def continuous_matrices(c: ServoAxisParams, load_mass: float, load_viscous: floa
     return A, B
 
 
-def output_rows(c: ServoAxisParams, brake: bool = False):
+def output_rows(c: ServoAxisParams,
+                brake: bool = False) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The unsaturated loop outputs of one axis as rows over [x | u] (13 entries).
 
     Parameters
@@ -299,7 +301,7 @@ def output_rows(c: ServoAxisParams, brake: bool = False):
     return ic, u_free, u_csat
 
 
-def discretise(A: np.ndarray, B: np.ndarray, h: float):
+def discretise(A: np.ndarray, B: np.ndarray, h: float) -> Tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation: x[k+1] = Phi x[k] + Gamma u[k].
 
     One matrix exponential of the augmented matrix [[A, B], [0, 0]] h (Van Loan).
@@ -324,7 +326,8 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float):
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
-def discretise_foh(A: np.ndarray, B: np.ndarray, h: float):
+def discretise_foh(A: np.ndarray, B: np.ndarray,
+                   h: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact discretisation for an input ramping linearly over the step.
 
     u(t_k + tau) = u_k + (tau / h) (u_{k+1} - u_k) gives
@@ -427,7 +430,8 @@ def block_transfer_functions(c: ServoAxisParams, load_mass: float,
     }
 
 
-def closed_loop_tf(c: ServoAxisParams, load_mass: float, load_viscous: float):
+def closed_loop_tf(c: ServoAxisParams, load_mass: float,
+                   load_viscous: float) -> Tuple[np.ndarray, np.ndarray]:
     """q / r of one axis with a rigid load: the Fig. 8 cascade closed (corrected eq. 36).
 
         G = G1 G2 G3 G4 G5 K_p / ((1 + G2 G3 G4 G6 + G4 G5 K_e) s + G1 G2 G3 G4 G5 s
