@@ -206,11 +206,41 @@ def convergence_spectrum(robot_model, config, strategy, reference, control_perio
             {r: np.array(v) for r, v in without_q.items()}, idx)
 
 
-def check_convergence(robot_model, config, strategy, reference, control_period, robot=None,
-                      delay=0, raise_error=True):
-    """The ILC convergence condition from the model (module docstring); raises
-    LearningConvergenceError naming the regime, the frequency, the value and the gains
-    when it is violated. Returns a ConvergenceReport."""
+def check_convergence(robot_model, config, strategy, reference, control_period: float,
+                      robot=None, delay: int = 0,
+                      raise_error: bool = True) -> ConvergenceReport:
+    """The ILC convergence condition from the model (module docstring):
+    max over frequency of sigma_max(Q (I - L G)) < the learning law's convergence_bound,
+    in the sliding and the stuck friction regime.
+
+    Parameters
+    ----------
+    robot_model : RobotModel
+    config : ControllerConfig
+    strategy : str or StrategyConfig
+        A strategy with a learning law (ff_ccc_ilc).
+    reference : JointSamples
+        The joint reference with its task reference.
+    control_period : float
+        T, s.
+    robot : OmprRobot, optional
+        Of robot_model (made when not given).
+    delay : int
+        Whole control periods between measurement and command (real-time latency).
+    raise_error : bool
+        Raise when the condition is violated (else only report).
+
+    Returns
+    -------
+    ConvergenceReport
+        Per regime the largest value, its frequency (Hz) and reference sample; the
+        learning band (Hz) where I - L G alone reaches 1.
+
+    Raises
+    ------
+    LearningConvergenceError
+        With raise_error, naming the regime, the frequency, the value and the gains.
+    """
     strat = config.strategy(strategy) if isinstance(strategy, str) else strategy
     learning = strat.learning
     f, with_q, without_q, idx = convergence_spectrum(
@@ -269,7 +299,9 @@ class IterativeLearning:
     holds one dict per pass (mm, for logs and reports).
     """
 
-    def __init__(self, controller, learning, period):
+    def __init__(self, controller, learning, period: float):
+        """controller: the ContourController (its reference and velocity gains); learning:
+        the strategy's learning law (controller_config); period: T, s."""
         self.learning = learning
         self.period = float(period)
         self.controller = controller
@@ -303,7 +335,7 @@ class IterativeLearning:
         self.history = []
 
     # -- per step ------------------------------------------------------------------------
-    def row(self, k):
+    def row(self, k: int):
         """The table row (_TABLE_WIDTH,) of step k, or None (nothing learned yet). After
         the table's end (END_RELEASE_TIME after the last pass's end, where the offsets
         have been released to zero) its last row is held."""
@@ -317,8 +349,8 @@ class IterativeLearning:
             return self._held
         return table[i]
 
-    def record(self, k, error):
-        """The tool deviation D - A (3,) measured at step k; learns at a pass end."""
+    def record(self, k: int, error: np.ndarray) -> None:
+        """The tool deviation D - A (3,) m, world, measured at step k; learns at a pass end."""
         j = self.pass_index
         if j >= len(self.windows):
             return
