@@ -30,6 +30,14 @@ def installed_executable(package, executable):
     return path
 
 
+def kill_if_running(process):
+    """SIGKILL a subprocess.Popen that is still running and reap it (a test's `finally`:
+    the assertion that failed already said why; nothing may outlive the test)."""
+    if process.poll() is None:
+        process.kill()
+        process.communicate()
+
+
 def run_python(code, **kwargs):
     """Start `python -c code` in a new process with this test session's environment."""
     return subprocess.Popen([sys.executable, '-c', code], env=dict(os.environ), **kwargs)

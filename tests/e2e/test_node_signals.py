@@ -20,7 +20,7 @@ import time
 import psutil
 import pytest
 
-from support import read_until
+from support import kill_if_running, read_until
 
 pytestmark = pytest.mark.e2e
 
@@ -85,9 +85,7 @@ def _stop_at(tmp, node, moment, signum):
             return None, time.monotonic() - sent, output
         return process.returncode, time.monotonic() - sent, output + rest
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        kill_if_running(process)
 
 
 @pytest.fixture(scope='module')

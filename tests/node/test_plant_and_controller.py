@@ -12,7 +12,7 @@ import textwrap
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from support import run_python
+from support import kill_if_running, run_python
 
 from ompr_kinematics.ros_common import FAULT_QOS
 from ompr_msgs.msg import Fault
@@ -83,9 +83,7 @@ def test_a_failing_callback_makes_the_plant_raise_its_fault_first(ros_context, s
                           60.0), 'no node_error fault'
         out, err = process.communicate(timeout=60)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        kill_if_running(process)
         executor.shutdown()
         node.destroy_node()
     fault = [f for f in faults if f.code == 'node_error'][0]

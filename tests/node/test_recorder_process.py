@@ -13,7 +13,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
-from support import installed_executable
+from support import installed_executable, kill_if_running
 
 from ompr_msgs.msg import RunDescription
 from sensor_msgs.msg import JointState
@@ -116,9 +116,7 @@ def test_stop_signal_closes_a_readable_bag(ros_context, spin_until, tmp_path, si
         process.send_signal(signum)
         output, _ = process.communicate(timeout=60)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        kill_if_running(process)
         graph.close()
     assert process.returncode == (0 if signum == signal.SIGINT else 143), output
     assert 'Traceback' not in output
@@ -156,9 +154,7 @@ def test_killed_recorder_is_repairable(ros_context, spin_until, tmp_path):
         process.send_signal(signal.SIGKILL)
         process.communicate(timeout=30)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        kill_if_running(process)
         graph.close()
     assert process.returncode == -signal.SIGKILL
     mcap_path = bag_dir / 'killed_run_0.mcap'
@@ -204,9 +200,7 @@ def test_messages_lost_in_the_middleware_are_reported(ros_context, spin_until, t
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=60)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        kill_if_running(process)
         graph.close()
     assert process.returncode == 0, output
     counts, received = _joint_states(bag_dir)

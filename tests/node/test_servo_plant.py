@@ -30,7 +30,7 @@ from ompr_sim_plant.nodes.servo_plant import (COMMAND_TOPIC, DIAGNOSTICS_QOS,
                                               JOINT_REFERENCE_TOPIC, JOINT_STATE_TOPIC,
                                               LATCHED, STREAM, TOOL_POSE_TOPIC,
                                               ServoPlantNode)
-from support import REPO
+from support import REPO, kill_if_running
 
 ROBOT_FILE = str(REPO / 'ompr_ws' / 'src' / 'ompr_kinematics' / 'config' / 'ompr_robot.yaml')
 PERIOD_NS = 1_000_000
@@ -334,8 +334,6 @@ def test_process_exits_cleanly_on_sigterm(ros_domain_id):
         rest, _ = proc.communicate(timeout=30.0)
         output += rest
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        kill_if_running(proc)
     assert proc.returncode == 143, output.decode(errors='replace')    # terminated
     assert b'Traceback' not in output

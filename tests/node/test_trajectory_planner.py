@@ -15,7 +15,7 @@ from rclpy.qos import QoSDurabilityPolicy, QoSReliabilityPolicy
 
 from nav_msgs.msg import Path as PathMsg
 from ompr_msgs.msg import TaskReference
-from support import installed_executable, read_until
+from support import installed_executable, kill_if_running, read_until
 
 from ompr_contour_ctrl.conversions import path_positions
 from ompr_contour_ctrl.core.frenet import archimedean_length
@@ -188,8 +188,7 @@ def test_executable_exits_non_zero_naming_the_parameter(args, parameter):
     try:
         output, _ = process.communicate(timeout=60)
     finally:
-        if process.poll() is None:
-            process.kill()
+        kill_if_running(process)
     assert process.returncode == 2
     assert "trajectory_planner: error: parameter '%s'" % parameter in output
     assert 'Traceback' not in output
@@ -204,8 +203,7 @@ def test_executable_stops_cleanly(signum):
         process.send_signal(signum)
         rest, _ = process.communicate(timeout=30)
     finally:
-        if process.poll() is None:
-            process.kill()
+        kill_if_running(process)
     assert process.returncode == (0 if signum == signal.SIGINT else 143)
     assert 'Traceback' not in output + rest
 
