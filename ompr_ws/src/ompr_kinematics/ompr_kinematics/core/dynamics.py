@@ -59,6 +59,10 @@ class ParallelDynamics:
         Inertia (masses, centres of mass, inertia tensors, gravity in world) and geometry.
     parallel : ParallelModule, optional
         The kinematics to share (default: a new ParallelModule(robot)).
+
+    Every method takes one sample (3,) or N samples (N, 3) of r2 = O2 in the fixed frame
+    O1-X1Y1Z1 (m) and of its rates (m/s, m/s^2), and returns arrays without / with the
+    leading N axis.
     """
 
     def __init__(self, robot, parallel: Optional[ParallelModule] = None):
@@ -190,22 +194,9 @@ class ParallelDynamics:
 
     # ------------------------------------------------------------------ public
     def task_space_terms(self, r2: ArrayLike, r2dot: ArrayLike):
-        """(M, C, G) in task space: M r2ddot + C r2dot + G = J^T tau (virtual power).
-
-        Parameters
-        ----------
-        r2 : array_like, (3,) or (N, 3)
-            O2 in the fixed frame O1-X1Y1Z1, m.
-        r2dot : array_like, (3,) or (N, 3)
-            dr2/dt, m/s (fixed frame).
-
-        Returns
-        -------
-        M, C : ndarray, (3, 3) or (N, 3, 3)
-            Inertia (kg) and Coriolis/centrifugal (kg/s) matrices in r2.
-        G : ndarray, (3,) or (N, 3)
-            Generalised gravity force, N.
-        """
+        """(M, C, G) in task space: M r2ddot + C r2dot + G = J^T tau (virtual power), at r2
+        (m) moving at r2dot (m/s): inertia M (kg) and Coriolis/centrifugal C (kg/s), (3, 3)
+        or (N, 3, 3), and the generalised gravity force G (N), (3,) or (N, 3)."""
         r, single = self._batch(r2)
         v, _ = self._batch(r2dot)
         _, _, M, C, G = self._task(r, v)
@@ -217,10 +208,8 @@ class ParallelDynamics:
 
         Parameters
         ----------
-        r2 : array_like, (3,) or (N, 3)
-            O2 in the fixed frame O1-X1Y1Z1, m.
-        r2dot : array_like, (3,) or (N, 3)
-            dr2/dt, m/s (fixed frame).
+        r2, r2dot : array_like, (3,) or (N, 3)
+            O2 (m) and its velocity (m/s), fixed frame.
 
         Returns
         -------
@@ -279,10 +268,8 @@ class ParallelDynamics:
 
         Parameters
         ----------
-        r2 : array_like, (3,) or (N, 3)
-            O2 in the fixed frame O1-X1Y1Z1, m.
-        r2dot : array_like, (3,) or (N, 3)
-            dr2/dt, m/s (fixed frame).
+        r2, r2dot : array_like, (3,) or (N, 3)
+            O2 (m) and its velocity (m/s), fixed frame.
         r2ddot : array_like, (3,) or (N, 3)
             d^2 r2/dt^2, m/s^2 (fixed frame).
 
@@ -305,10 +292,8 @@ class ParallelDynamics:
 
         Parameters
         ----------
-        r2 : array_like, (3,) or (N, 3)
-            O2 in the fixed frame O1-X1Y1Z1, m.
-        r2dot : array_like, (3,) or (N, 3)
-            dr2/dt, m/s (fixed frame).
+        r2, r2dot : array_like, (3,) or (N, 3)
+            O2 (m) and its velocity (m/s), fixed frame.
         tau : array_like, (3,) or (N, 3)
             Leg forces, N.
 
