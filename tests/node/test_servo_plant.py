@@ -4,7 +4,6 @@ its named stops (hold, deadline misses), startup
 timeout, and a clean SIGTERM of the process."""
 
 import os
-import pathlib
 import select
 import signal
 import subprocess
@@ -31,8 +30,8 @@ from ompr_sim_plant.nodes.servo_plant import (COMMAND_TOPIC, DIAGNOSTICS_QOS,
                                               JOINT_REFERENCE_TOPIC, JOINT_STATE_TOPIC,
                                               LATCHED, STREAM, TOOL_POSE_TOPIC,
                                               ServoPlantNode)
+from support import REPO, kill_if_running
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
 ROBOT_FILE = str(REPO / 'ompr_ws' / 'src' / 'ompr_kinematics' / 'config' / 'ompr_robot.yaml')
 PERIOD_NS = 1_000_000
 DURATION = 0.03            # s of reference
@@ -335,8 +334,6 @@ def test_process_exits_cleanly_on_sigterm(ros_domain_id):
         rest, _ = proc.communicate(timeout=30.0)
         output += rest
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        kill_if_running(proc)
     assert proc.returncode == 143, output.decode(errors='replace')    # terminated
     assert b'Traceback' not in output

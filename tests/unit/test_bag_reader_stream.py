@@ -9,7 +9,6 @@ import json
 import dataclasses
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,8 +24,8 @@ from ompr_experiments.core.recorded_topics import GRAPH_TOPICS_BY_NAME
 from ompr_experiments.core.run_data import RunData
 from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES
+from support import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 MS = 1_000_000
 T0 = 1_797_000_000_000_000_000          # log time of the first message (ns)
 
@@ -233,15 +232,8 @@ def write_messy_bag(path, encode=None, steps=60):
 
 
 @pytest.fixture(scope='module')
-def batch_bag(tmp_path_factory):
-    from ompr_experiments.cli.batch import batch_parameters
-    from ompr_experiments.core.batch import run_batch_parameters
-    from ompr_experiments.core.batch_bag import write_bag
-    out = tmp_path_factory.mktemp('stream') / 'arc_ff_ccc'
-    params = batch_parameters('arc', 'ff_ccc', str(out), duration=0.5, seed=3)
-    data, extras = run_batch_parameters(params, full=True)
-    write_bag(data, extras, str(out), chunk_size=64 * 1024)
-    return out, data
+def batch_bag(arc_batch_bag):
+    return arc_batch_bag
 
 
 @pytest.fixture(scope='module')

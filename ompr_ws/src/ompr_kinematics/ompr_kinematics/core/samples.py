@@ -5,13 +5,39 @@ All arrays share the leading sample axis N; times in s, positions in m (legs) or
 (heads), vectors in the world frame O-XYZ unless a field says otherwise.
 """
 
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+import yaml
 
 AXIS_NAMES = ('ups1', 'ups2', 'ups3', 'head_psi', 'head_phi')
 """Order of the five axes everywhere: three UPS legs (m), then the two heads (rad)."""
+
+
+def control_period_ns(rate: float) -> int:
+    """The control period T of a control rate, in whole nanoseconds.
+
+    Parameters
+    ----------
+    rate : float
+        Control rate f, Hz (> 0).
+
+    Returns
+    -------
+    int
+        T = 1e9 / f ns. The nodes stamp step k at k T on the integer-nanosecond clock, so
+        1e9 / f must be an integer (within 1e-3 ns): ValueError otherwise, e.g. 3000 Hz.
+    """
+    rate = float(rate)
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError('%r Hz: a control rate must be a positive number' % rate)
+    period_ns = int(round(1e9 / rate))
+    if abs(period_ns * rate - 1e9) > 1e-3:
+        raise ValueError('%g Hz is not a whole number of nanoseconds per period (1e9 / rate '
+                         'must be an integer, e.g. 1000, 2000, 500 Hz)' % rate)
+    return period_ns
 
 
 @dataclass
@@ -44,6 +70,11 @@ class TaskSamples:
     @property
     def sample_period(self) -> float:
         return float(self.time[1] - self.time[0]) if self.sample_count > 1 else 0.0
+
+    @property
+    def duration(self) -> float:
+        """time[-1] - time[0], s (0 for no samples): TaskReference.duration."""
+        return float(self.time[-1] - self.time[0]) if self.sample_count else 0.0
 
 
 @dataclass
@@ -82,3 +113,12 @@ def plain_data(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def path_parameters_yaml(params) -> str:
+    """TaskReference.path_parameters_yaml of a path_parameters dict: YAML with sorted keys
+    (the same text for the same parameters, whatever order they were built in), '' for
+    none; yaml.safe_load gives back plain_data(params)."""
+    if not params:
+        return ''
+    return yaml.safe_dump(plain_data(params), sort_keys=True, default_flow_style=None)
