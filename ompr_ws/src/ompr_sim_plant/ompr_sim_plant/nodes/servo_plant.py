@@ -51,10 +51,11 @@ from ompr_kinematics.conversions import msg_to_joint_samples
 from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_joint_reference,
                                                  check_servo_command)
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
+from ompr_kinematics.core.samples import control_period_ns
 from ompr_kinematics.parameter_table import declare_table
 from ompr_kinematics.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, LATCHED,
                                         STREAM, check_parameters, run_node)
-from ompr_kinematics.writer_guard import GuardedInput
+from ompr_kinematics.writer_guard import GuardedInput, GuardedNode
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
 
 from ..conversions import (ServoCommandReader, StateImages, read_servo_command_bytes,
@@ -78,7 +79,7 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 _WAITING, _RUNNING, _DONE = 'waiting', 'running', 'done'
 
 
-class ServoPlantNode(Node):
+class ServoPlantNode(GuardedNode, Node):
     """Thin adapter between ServoPlant (core) and the topics of the node graph."""
 
     def __init__(self, **kwargs):
@@ -87,10 +88,10 @@ class ServoPlantNode(Node):
         self.mode = values['mode']
         self.lockstep = self.mode == 'lockstep'
         rate = values['control_rate']
-        self.period_ns = int(round(1e9 / rate))
-        if abs(self.period_ns * rate - 1e9) > 1e-3:
-            raise ValueError("parameter 'control_rate': %g Hz is not a whole number of "
-                             "nanoseconds per period" % rate)
+        try:
+            self.period_ns = control_period_ns(rate)
+        except ValueError as error:
+            raise ValueError("parameter 'control_rate': %s" % error) from None
         self.T = self.period_ns * 1e-9
         self.command_timeout = values['command_timeout']
         self.startup_timeout = values['startup_timeout']
@@ -177,13 +178,6 @@ class ServoPlantNode(Node):
         self.max_effort = np.zeros(len(AXIS_NAMES))
 
     # ---------------------------------------------------------------------- reference
-    def destroy_node(self):
-        inputs = getattr(self, 'inputs', None)
-        if inputs is not None:
-            inputs.destroy()
-            self.inputs = None
-        return super().destroy_node()
-
     def on_foreign_writer(self, topic, writer):
         text = self.inputs.foreign_text(topic, writer)
         self.get_logger().warning(text)
