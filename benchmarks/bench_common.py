@@ -2,7 +2,6 @@
 ROS domain of the benchmark's own (the same exclusive lock files as tests/conftest.py, so
 a benchmark and a test session never share a domain), JSON output lines, machine load."""
 
-import fcntl
 import json
 import os
 import pathlib
@@ -10,27 +9,13 @@ import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 LOOPBACK_PROFILE = REPO / 'config' / 'fastdds_loopback.xml'
-DEFAULT_DOMAIN_ID = 77                 # scripts/env.sh's default: never taken here
-_DOMAIN_RANGE = range(1, 102)
-_held_locks = []
 
 
 def allocate_domain_id():
-    """A ROS domain id no other process of this machine holds (held until exit)."""
-    start = (os.getpid() * 7) % len(_DOMAIN_RANGE)
-    for offset in range(len(_DOMAIN_RANGE)):
-        domain = _DOMAIN_RANGE[(start + offset) % len(_DOMAIN_RANGE)]
-        if domain == DEFAULT_DOMAIN_ID:
-            continue
-        stream = open('/tmp/ompr_ros_domain_%d.lock' % domain, 'w')
-        try:
-            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            stream.close()
-            continue
-        _held_locks.append(stream)
-        return domain
-    raise RuntimeError('no free ROS domain id in %s' % _DOMAIN_RANGE)
+    """A ROS domain id no other process of this machine holds (held until exit;
+    ompr_experiments.ros_domain, the lock files of tests/conftest.py)."""
+    from ompr_experiments.ros_domain import allocate_domain_id as allocate
+    return allocate(stride=7)
 
 
 def loopback_environment(domain_id=None):

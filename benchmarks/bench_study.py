@@ -8,10 +8,13 @@
                         value: the 2-worker rate, with the 1-worker rate and their ratio
                         (goal >= 1.7 on 2 cores)
   study_overhead        a cell's wall time (cell_run.run_cell in this process: the batch
-                        mode's checks, the run, run_metrics, the row) / the bare run_batch
-                        of the same cell (goal <= 1.10), best of --repeat each; also the
-                        cell against run_batch + run_metrics, and the Dask round trip of
-                        a cell (submit -> result on a warm LocalCluster) against run_cell
+                        mode's checks, the run, run_metrics, the row; the worker's
+                        core.run_cache warm from the cells before, as on a worker) / the
+                        bare run_batch of the same cell (goal <= 1.10), best of --repeat
+                        each; also the cell against run_batch + run_metrics, against a
+                        run_batch given the same warm cache (what is left: the checks,
+                        run_metrics, the row), and the Dask round trip of a cell
+                        (submit -> result on a warm LocalCluster) against run_cell
   study_monte_carlo_s   wall time of a --mc-cells Monte Carlo of the quick arc (default
                         1000) on the 2-worker LocalCluster, spec to results.csv
 
@@ -79,7 +82,7 @@ def overhead(work, repeat):
     from distributed import Client, LocalCluster
     from ompr_experiments.core.batch import run_batch
     from ompr_experiments.core.metrics import run_metrics
-    from ompr_experiments.study.cell_run import run_cell
+    from ompr_experiments.study.cell_run import run_cell, worker_cache
     from ompr_experiments.study.cells import expand
     from ompr_experiments.study.engine import task_of
     from ompr_experiments.study.spec import load_spec
@@ -92,10 +95,12 @@ def overhead(work, repeat):
     plant = {'mass_scale': cell.parameters['servo_plant.mass_scale'],
              'friction_scale': [cell.parameters['servo_plant.friction_scale']] * 5}
 
-    def bare():
-        return run_batch('arc', 'ff_ccc', seed=1, path_parameters=planner, plant_options=plant)
-    run_cell(task), bare()                                   # warm
-    best = {'cell': math.inf, 'batch': math.inf, 'batch_metrics': math.inf}
+    def bare(cache=None):
+        return run_batch('arc', 'ff_ccc', seed=1, path_parameters=planner, plant_options=plant,
+                         cache=cache)
+    run_cell(task), bare(), bare(worker_cache())             # warm
+    best = {'cell': math.inf, 'batch': math.inf, 'batch_metrics': math.inf,
+            'cached_batch': math.inf}
     for _ in range(repeat):
         t0 = time.perf_counter()
         row = run_cell(task)
@@ -104,11 +109,14 @@ def overhead(work, repeat):
         t2 = time.perf_counter()
         figures = run_metrics(data)
         t3 = time.perf_counter()
+        cached = bare(worker_cache())
+        t4 = time.perf_counter()
         assert row['status'] == 'ok' and row['max_contour_error_mm'] == \
-            figures['max_contour_error_mm']
+            figures['max_contour_error_mm'] == run_metrics(cached)['max_contour_error_mm']
         best['cell'] = min(best['cell'], t1 - t0)
         best['batch'] = min(best['batch'], t2 - t1)
         best['batch_metrics'] = min(best['batch_metrics'], t3 - t1)
+        best['cached_batch'] = min(best['cached_batch'], t4 - t3)
     # the Dask round trip of one cell on a warm one-worker cluster
     with LocalCluster(n_workers=1, threads_per_worker=1, host='127.0.0.1',
                       dashboard_address='127.0.0.1:0') as cluster, Client(cluster) as client:
@@ -122,6 +130,8 @@ def overhead(work, repeat):
                       goal=1.10, cell_s=round(best['cell'], 4), run_batch_s=round(best['batch'], 4),
                       run_batch_and_metrics_s=round(best['batch_metrics'], 4),
                       cell_vs_run_batch_and_metrics=round(best['cell'] / best['batch_metrics'], 3),
+                      cached_run_batch_s=round(best['cached_batch'], 4),
+                      cell_vs_cached_run_batch=round(best['cell'] / best['cached_batch'], 3),
                       dask_round_trip_s=round(round_trip, 4),
                       dask_vs_cell=round(round_trip / best['cell'], 3), repeat=repeat,
                       definition='run_cell wall time / bare run_batch wall time, same cell, '

@@ -4,45 +4,22 @@ Every test that talks DDS gets:
   - the project's loopback-only Fast DDS profile (config/fastdds_loopback.xml), forced here
     so that no packet leaves 127.0.0.1 even if the caller forgot to source scripts/env.sh;
   - a ROS_DOMAIN_ID of its own, taken with an exclusive file lock so that two test runs on
-    one machine never share a domain (see `allocate_domain_id`).
+    one machine never share a domain (ompr_experiments.ros_domain.allocate_domain_id).
 Node-level tests use `ros_context` (a fresh rclpy Context per test, as in rclpy's own
 tests) and `spin_until` (an executor spun against a deadline, waiting on a condition
 instead of sleeping).
 """
 
-import fcntl
 import os
 import pathlib
 import time
 
 import pytest
 
+from ompr_experiments.ros_domain import allocate_domain_id
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 LOOPBACK_PROFILE = REPO / 'config' / 'fastdds_loopback.xml'
-DEFAULT_DOMAIN_ID = 77          # scripts/env.sh default; tests never use it
-_DOMAIN_RANGE = range(1, 102)   # 0..101 is the portable range for Fast DDS on Linux
-_held_locks = []
-
-
-def allocate_domain_id():
-    """Return a ROS domain id no other process of this machine holds, and hold it.
-
-    The lock (a file in /tmp) is released when this process exits.
-    """
-    start = os.getpid() % len(_DOMAIN_RANGE)
-    for offset in range(len(_DOMAIN_RANGE)):
-        domain = _DOMAIN_RANGE[(start + offset) % len(_DOMAIN_RANGE)]
-        if domain == DEFAULT_DOMAIN_ID:
-            continue
-        stream = open('/tmp/ompr_ros_domain_%d.lock' % domain, 'w')
-        try:
-            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            stream.close()
-            continue
-        _held_locks.append(stream)
-        return domain
-    raise RuntimeError('no free ROS domain id in %s' % _DOMAIN_RANGE)
 
 
 def _force_loopback_environment():

@@ -38,12 +38,13 @@ import time
 import yaml
 
 
-def prepare_batch(path, strategy, out, **options):
+def prepare_batch(path, strategy, out, cache=None, **options):
     """(per-node parameters, prepare_run.prepare's result) of a batch run given
     run_experiment.sh's options (prepare_run.run_options names), checked by prepare_run
-    exactly as for the graph (RunConfigError naming the problem); mode is lockstep."""
+    exactly as for the graph (RunConfigError naming the problem); mode is lockstep.
+    cache: a core.run_cache.RunCache for prepare's loading."""
     from ompr_experiments.cli.prepare_run import node_parameters, prepare, run_options
-    prepared = prepare(run_options(path, strategy, out, mode='lockstep', **options))
+    prepared = prepare(run_options(path, strategy, out, mode='lockstep', **options), cache)
     user = prepared['user']
     # (the per-node parameter type and range check of the merged values goes here)
     run = dict(prepared['run'])
@@ -52,10 +53,11 @@ def prepare_batch(path, strategy, out, **options):
 
 
 def batch_parameters(path, strategy, out, *, duration=None, passes=None, rate=1000.0,
-                     seed=0, params=None, robot=None, time_scaling=None, profile=None):
+                     seed=0, params=None, robot=None, time_scaling=None, profile=None,
+                     cache=None):
     """The per-node parameters of a batch run given run_experiment.sh's options, checked
     by prepare_run exactly as for the graph (RunConfigError naming the problem)."""
-    parameters, _ = prepare_batch(path, strategy, out, duration=duration, passes=passes,
+    parameters, _ = prepare_batch(path, strategy, out, cache, duration=duration, passes=passes,
                                   rate=rate, seed=seed, params=params, robot=robot,
                                   time_scaling=time_scaling, profile=profile)
     return parameters

@@ -33,17 +33,16 @@ import sys
 import yaml
 
 from ompr_contour_ctrl.core.controller_config import (STRATEGIES, ControllerConfigError,
-                                                      default_gains_file,
-                                                      load_controller_config)
+                                                      default_gains_file)
 from ompr_contour_ctrl.core.time_scaling import TIME_SCALINGS
 from ompr_contour_ctrl.core.trajectories import (PathParameterError,
-                                                 automatic_duration, build_path, plan,
-                                                 resolve_spec)
+                                                 automatic_duration, build_path)
 from ompr_contour_ctrl.nodes.trajectory_planner import parameter_names
 from ompr_experiments.cli.run_output import (LOGS_DIR, OutputError, check_output,
                                              create_output)
-from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file, load_robot
+from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file
 from ompr_kinematics.parameter_table import ParameterValueError
+from ompr_experiments.core.run_cache import DIRECT
 from ompr_experiments.node_parameters import check_parameter_file
 
 GRAPH_NODES = ('trajectory_planner', 'serial_inverse_solver', 'servo_plant',
@@ -225,14 +224,14 @@ def _path_option(text):
     return path
 
 
-def matrix_planner_parameters(path):
+def matrix_planner_parameters(path, load=DIRECT):
     """The planner parameters of `path` in the paper's experiment matrix
     (paper_experiments.yaml `paths.<path>.planner`: the paper's paths' smooth start), {}
-    for a path the matrix does not run."""
-    from ompr_experiments.paper import default_config_file, load_paper_config
+    for a path the matrix does not run. load: a core.run_cache.RunCache."""
+    from ompr_experiments.paper import default_config_file
     from ompr_experiments.core.paper_results import PaperConfigError
     try:
-        config = load_paper_config(default_config_file())
+        config = load.paper_config(default_config_file())
     except PaperConfigError as error:
         raise RunConfigError('the experiment matrix: %s' % error)
     return dict((config['paths'].get(path) or {}).get('planner') or {})
@@ -245,20 +244,20 @@ def _pass_duration(spec):
     return automatic_duration(build_path(spec).length, spec.speed, spec.sample_period)
 
 
-def _timing_defaults(path, planner, options, where):
+def _timing_defaults(path, planner, options, where, load):
     """(planner parameters the run adds, text of the timing in force): the matrix's
     parameters of the paper's paths where the user's file sets none of them, and a
     ramp_time (unless given) of at most half the duration of a pass."""
     added = {}
     from_matrix = not planner.get('presets_file') and 'time_scaling' not in planner
     if from_matrix:
-        added.update({k: v for k, v in matrix_planner_parameters(path).items()
+        added.update({k: v for k, v in matrix_planner_parameters(path, load).items()
                       if k not in planner})
     merged = dict(planner, **added)
     overrides = {k: v for k, v in merged.items() if k not in ('path', 'presets_file',
                                                              'use_sim_time')}
     try:
-        spec = resolve_spec(path, overrides, presets_file=planner.get('presets_file') or None)
+        spec = load.resolve(path, overrides, planner.get('presets_file') or None)
         if spec.time_scaling != 'smooth':
             return added, 'constant speed (eq. 57: a velocity step at the start)'
         ramp = spec.ramp_time
@@ -295,19 +294,19 @@ def _describe(error, planner, options, where):
     return '--path %s: parameter %s: %s' % (options.path, name, error.reason)
 
 
-def _check_trajectory(path, planner, options, where):
+def _check_trajectory(path, planner, options, where, load):
     """Resolve and sample the whole reference as the planner will (a CSV file's waypoints,
     a duration that is a whole number of sample periods, the ramp, the passes)."""
     overrides = {k: v for k, v in planner.items() if k not in ('path', 'presets_file',
                                                               'use_sim_time')}
     try:
         presets_file = planner.get('presets_file') or None
-        path_type = resolve_spec(path, presets_file=presets_file).path_type
+        path_type = load.resolve(path, None, presets_file).path_type
         known = set(parameter_names(path_type)) | {'use_sim_time'}
         for name in sorted(set(planner) - known):
             raise PathParameterError(name, 'not a parameter of path type %s (its parameters: '
                                      '%s)' % (path_type.name, ', '.join(sorted(known))))
-        return plan(resolve_spec(path, overrides, presets_file=presets_file))
+        return load.plan(path, overrides, presets_file)
     except PathParameterError as error:
         raise RunConfigError(_describe(error, planner, options, where))
 
@@ -333,7 +332,7 @@ def _check_option_conflicts(run, user, source):
                                                         key, value, option, option))
 
 
-def _robot_and_gains(options, user, source):
+def _robot_and_gains(options, user, source, load):
     """(robot file, gains file), both loaded and checked."""
     if options.robot:
         robot_file = os.path.abspath(os.path.expanduser(options.robot))
@@ -350,24 +349,26 @@ def _robot_and_gains(options, user, source):
                                         robot_file))
     gains_file = str(_merged(user, 'contour_controller').get('gains_file') or default_gains_file())
     try:
-        load_robot(robot_file)
+        load.robot(robot_file)
     except RobotConfigError as error:
         given = '--robot: ' if options.robot else \
             (_given_by(user, source, 'servo_plant', 'robot_file') + ': ').lstrip(': ')
         raise RunConfigError(given + str(error))
     try:
-        load_controller_config(gains_file).strategy(options.strategy)
+        load.controller_config(gains_file).strategy(options.strategy)
     except ControllerConfigError as error:
         given = _given_by(user, source, 'contour_controller', 'gains_file')
         raise RunConfigError((given + ': ' if given else '') + str(error))
     return robot_file, gains_file
 
 
-def prepare(options):
+def prepare(options, cache=None):
     """Validate everything; return a dict: run (the per-node parameters of the run),
     robot_file, gains_file, out (absolute), removals (what --force removes from out),
     timing (text), plan (the reference as the planner samples it), user (the --params
-    file's {node: parameters}). RunConfigError naming option, file, key, value and rule."""
+    file's {node: parameters}). RunConfigError naming option, file, key, value and rule.
+    cache: a core.run_cache.RunCache (a study worker's), default plain loading."""
+    load = cache or DIRECT
     _check_options(options)
     path = _path_option(options.path)
     try:
@@ -383,16 +384,16 @@ def prepare(options):
             run_planner[key] = getattr(options, key)
     _check_option_conflicts({'trajectory_planner': run_planner}, user, options.params)
     planner = dict(_merged(user, 'trajectory_planner'), **run_planner)
-    added, timing = _timing_defaults(path, planner, options, where)
+    added, timing = _timing_defaults(path, planner, options, where, load)
     planner.update(added)
     run_planner.update(added)
-    reference = _check_trajectory(path, planner, options, where)
-    path_type = resolve_spec(path, presets_file=planner.get('presets_file') or None).path_type
+    reference = _check_trajectory(path, planner, options, where, load)
+    path_type = load.resolve(path, None, planner.get('presets_file') or None).path_type
     try:            # every node's section: known keys, types and ranges (the node tables)
         check_parameter_file(user, options.params, path_type)
     except ParameterValueError as error:
         raise RunConfigError(str(error))
-    robot_file, gains_file = _robot_and_gains(options, user, options.params)
+    robot_file, gains_file = _robot_and_gains(options, user, options.params, load)
 
     robot = {'robot_file': robot_file}
     run = {

@@ -3,6 +3,8 @@
     ros2 run ompr_experiments study run SPEC --out DIR [--workers N]
                                        [--scheduler tcp://HOST:8786] [--retry-failed]
     ros2 run ompr_experiments study report DIR [--out REPORT_DIR]
+    ros2 run ompr_experiments study table DIR --rows KEYS --columns KEYS --value FIGURES
+                                         [--scale X] [--digits N] [--where KEY=VALUE ...]
     ros2 run ompr_experiments study tune SPEC --out DIR [--trials N] [--workers N]
                                         [--scheduler ADDRESS] [--no-validate]
     ros2 run ompr_experiments study list
@@ -34,6 +36,22 @@ def build_parser():
     report = sub.add_parser('report', help='tables, plots and a summary of a study folder')
     report.add_argument('dir', help='a folder written by study run')
     report.add_argument('--out', help='where the report goes (default DIR/report)')
+    pivot = sub.add_parser('table', help='one figure per cell as a markdown table (the '
+                           'tables of docs/robustness.md, docs/ilc.md, docs/assumptions.md)')
+    pivot.add_argument('dir', help='a folder written by study run')
+    pivot.add_argument('--rows', required=True, help='comma separated columns: one line '
+                       'per value (e.g. case)')
+    pivot.add_argument('--columns', required=True, help='comma separated columns: one '
+                       'table column per value (e.g. path,strategy)')
+    pivot.add_argument('--value', required=True, help='comma separated figures of a cell, '
+                       'joined by " -> " (e.g. pass1.max_contour_error_mm,'
+                       'pass4.max_contour_error_mm)')
+    pivot.add_argument('--scale', type=float, default=1.0,
+                       help='factor on the figures (1000: mm -> um)')
+    pivot.add_argument('--digits', type=int, default=3, help='decimals (default 3)')
+    pivot.add_argument('--where', action='append', default=[], metavar='KEY=VALUE',
+                       help='only the cells with this value, or one of V1|V2 '
+                       '(repeatable)')
     tune = sub.add_parser('tune', help='tune gains with Optuna (TPE) on the cluster')
     tune.add_argument('spec', help='study file with a tune section')
     tune.add_argument('--out', required=True, help='results folder (created or resumed)')
@@ -98,6 +116,26 @@ def _report(args):
     return 0
 
 
+def _table(args):
+    from ompr_experiments.study.report import ReportError, table
+    where = {}
+    for item in args.where:
+        key, sep, value = item.partition('=')
+        if not sep:
+            print('study: error: --where %s: give KEY=VALUE' % item, file=sys.stderr)
+            return 2
+        where[key] = value
+    split = [[k.strip() for k in text.split(',') if k.strip()]
+             for text in (args.rows, args.columns, args.value)]
+    try:
+        print(table(args.dir, *split, scale=args.scale, digits=args.digits, where=where),
+              end='')
+    except ReportError as error:
+        print('study: error: %s' % error, file=sys.stderr)
+        return 2
+    return 0
+
+
 def _tune(args):
     from ompr_experiments.study.spec import SpecError, load_spec
     from ompr_experiments.study.store import StoreError
@@ -133,7 +171,7 @@ def _list(args):
     return 0
 
 
-COMMANDS = {'run': _run, 'report': _report, 'tune': _tune, 'list': _list}
+COMMANDS = {'run': _run, 'report': _report, 'table': _table, 'tune': _tune, 'list': _list}
 
 
 if __name__ == '__main__':

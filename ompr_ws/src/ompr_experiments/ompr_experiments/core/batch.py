@@ -24,13 +24,11 @@ import time as _time
 import numpy as np
 
 from ompr_contour_ctrl.core.controller import OUTPUT_IMAGE, ContourController
-from ompr_contour_ctrl.core.controller_config import load_controller_config
-from ompr_contour_ctrl.core.trajectories import plan_trajectory
 from ompr_kinematics.core.robot import OmprRobot
-from ompr_kinematics.core.robot_model import load_robot
 from ompr_sim_plant.core.plant import (STATE_IMAGE, PlantCommand, PlantOptions, ServoPlant,
                                        state_image)
 
+from .run_cache import DIRECT
 from .run_data import RunData
 
 
@@ -64,19 +62,21 @@ _PLANNER_NON_PATH = ('path', 'presets_file', 'use_sim_time')
 
 def run_batch(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=0,
               robot_file=None, gains_file=None, plant_options=None, settle_time=0.5,
-              method='closed_form', progress=None, presets_file=None, command_delay=0):
+              method='closed_form', progress=None, presets_file=None, command_delay=0,
+              cache=None):
     """Simulate one run; returns its RunData.
 
     path_parameters: planner parameter overrides (e.g. {'duration': 2.0}, node names
     such as 'arc.sweep' too); plant_options: PlantOptions fields besides control_period
     and seed; progress: optional callable(fraction) called about every 10 %;
-    command_delay: see simulate.
+    command_delay, cache: see simulate.
     """
     return simulate(path, strategy, path_parameters=path_parameters,
                     control_rate=control_rate, seed=seed, robot_file=robot_file,
                     gains_file=gains_file, plant_options=plant_options,
                     settle_time=settle_time, method=method, progress=progress,
-                    presets_file=presets_file, full=False, command_delay=command_delay)[0]
+                    presets_file=presets_file, full=False, command_delay=command_delay,
+                    cache=cache)[0]
 
 
 def batch_arguments(node_parameters):
@@ -115,18 +115,19 @@ def batch_arguments(node_parameters):
         method=solver.get('method', 'closed_form'))
 
 
-def run_batch_parameters(node_parameters, progress=None, full=False, command_delay=0):
+def run_batch_parameters(node_parameters, progress=None, full=False, command_delay=0,
+                         cache=None):
     """run_batch on the graph's per-node parameters (see batch_arguments); with
     full=True returns (RunData, extras) as simulate does."""
     data, extras = simulate(progress=progress, full=full, command_delay=command_delay,
-                            **batch_arguments(node_parameters))
+                            cache=cache, **batch_arguments(node_parameters))
     return (data, extras) if full else data
 
 
 def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=0,
              robot_file=None, gains_file=None, plant_options=None, settle_time=0.5,
              method='closed_form', progress=None, presets_file=None, full=True,
-             command_delay=0):
+             command_delay=0, cache=None):
     """The batch loop. command_delay d >= 0: the command computed from state k is applied
     at step k + d (the plant holds the first command until then), the real-time mode's
     latency in whole periods (docs/assumptions.md P15) made deterministic; 0 is the
@@ -134,15 +135,19 @@ def simulate(path, strategy, *, path_parameters=None, control_rate=1000.0, seed=
     needs besides RunData: tool_rotation (K, 3, 3), tool_angular_velocity (K, 3), the
     controller's error_frenet / tracking_error_world / leg_tracking_error /
     compensation_world (K-1, 3), curvature_radius (K-1,), estimator, the plan, the robot
-    model and the controller config, and the loop's wall time."""
+    model and the controller config, and the loop's wall time. cache: a
+    core.run_cache.RunCache (a study worker's: the robot and gains files, the plan and
+    its inverse solution loaded once per process), default plain loading."""
+    load = cache or DIRECT
     period_ns = int(round(1e9 / control_rate))
     period = period_ns * 1e-9
-    model = load_robot(robot_file)
-    robot = OmprRobot(model)
-    planned = plan_trajectory(path, presets_file=presets_file, **(path_parameters or {}))
+    model = load.robot(robot_file)
+    overrides = dict(path_parameters or {})
+    planned = load.plan(path, overrides, presets_file)
     task = planned.samples
-    joints = robot.inverse_solution(task, method=method)
-    config = load_controller_config(gains_file)
+    joints = load.joints(robot_file, load.plan_key(path, overrides, presets_file), method,
+                         lambda: OmprRobot(model).inverse_solution(task, method=method))
+    config = load.controller_config(gains_file)
     controller = ContourController(model, joints, config, strategy, period)
     options = PlantOptions(control_period=period, seed=seed, **(plant_options or {}))
     plant = ServoPlant(model, options)

@@ -4,12 +4,11 @@ the metrics and analyses the spec keeps, as one flat row.
 `run_cell(task)` never raises for a cell that goes wrong (unreachable path, gains refused
 by the controller's stability check, a node that exits non-zero, a NaN): the row then has
 status 'failed' and the error, and the other cells go on. Graph cells run
-scripts/run_experiment.sh in a ROS domain of the worker's own (an exclusive lock file per
-domain id, the convention of tests/conftest.py, so workers, test sessions and benchmarks
-on one machine never share a domain) on the loopback Fast DDS profile.
+scripts/run_experiment.sh in a ROS domain of the worker's own (ompr_experiments.ros_domain:
+an exclusive lock file per domain id, shared with the test sessions and benchmarks, so
+that none of them on one machine share a domain) on the loopback Fast DDS profile.
 """
 
-import fcntl
 import math
 import os
 import pathlib
@@ -22,9 +21,7 @@ import time
 
 from .materialise import materialise
 
-DEFAULT_DOMAIN_ID = 77           # scripts/env.sh's default: never taken
-_DOMAIN_RANGE = range(1, 102)    # the portable Fast DDS range on Linux
-_worker = {}                     # per worker process: workdir, domain id and its lock
+_worker = {}                     # per worker process: workdir, domain id, run cache
 
 
 def workdir():
@@ -37,24 +34,21 @@ def workdir():
     return _worker['workdir']
 
 
+def worker_cache():
+    """This process's core.run_cache.RunCache: the robot, gains, preset and matrix files,
+    the plans and their inverse solutions loaded once for all the cells it runs."""
+    if 'cache' not in _worker:
+        from ompr_experiments.core.run_cache import RunCache
+        _worker['cache'] = RunCache()
+    return _worker['cache']
+
+
 def worker_domain():
-    """A ROS domain id this process holds (taken once, kept until the process exits)."""
+    """A ROS domain id this process holds (taken once, kept until the process exits;
+    ompr_experiments.ros_domain, the lock files of the test sessions and benchmarks)."""
     if 'domain' not in _worker:
-        start = (os.getpid() * 13) % len(_DOMAIN_RANGE)
-        for offset in range(len(_DOMAIN_RANGE)):
-            domain = _DOMAIN_RANGE[(start + offset) % len(_DOMAIN_RANGE)]
-            if domain == DEFAULT_DOMAIN_ID:
-                continue
-            stream = open('/tmp/ompr_ros_domain_%d.lock' % domain, 'w')
-            try:
-                fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                stream.close()
-                continue
-            _worker['domain'], _worker['domain_lock'] = domain, stream
-            break
-        else:
-            raise RuntimeError('no free ROS domain id in 1..101')
+        from ompr_experiments.ros_domain import allocate_domain_id
+        _worker['domain'] = allocate_domain_id(stride=13)
     return _worker['domain']
 
 
@@ -103,7 +97,7 @@ def scratch_names(text):
 def _run(task):
     out_dir = task.get('bag_dir') or os.path.join(workdir(), 'bag_%s' % task['key'])
     run, parameters, params_file, _, _ = materialise(task['parameters'], task['base'],
-                                                      workdir(), out_dir)
+                                                      workdir(), out_dir, worker_cache())
     if task['mode'] == 'graph':
         data = _graph_run(run, params_file, out_dir, task.get('compose', False),
                           keep=bool(task.get('bag_dir')))
@@ -121,8 +115,9 @@ def _batch_run(run, parameters, bag_dir):
     from ompr_experiments.core.batch import run_batch_parameters
     delay = run.get('command_delay', 0)
     if bag_dir is None:
-        return run_batch_parameters(parameters, command_delay=delay)
-    data, extras = run_batch_parameters(parameters, full=True, command_delay=delay)
+        return run_batch_parameters(parameters, command_delay=delay, cache=worker_cache())
+    data, extras = run_batch_parameters(parameters, full=True, command_delay=delay,
+                                        cache=worker_cache())
     if bag_dir is not None:
         import yaml
         from ompr_experiments.core.batch_bag import write_bag
@@ -188,11 +183,9 @@ def analyses(names, parameters, data, run):
     linearised cross-coupled loop with the cell's command delay, stability.analyse_strategy
     at 5 samples: the worst gain margin, phase margin, spectral radius) and
     'ilc_convergence' (ilc.check_convergence: max sigma(Q (I - L G)))."""
-    from ompr_contour_ctrl.core.controller_config import load_controller_config
-    from ompr_kinematics.core.robot_model import load_robot
     controller = parameters['contour_controller']
-    model = load_robot(controller['robot_file'])
-    config = load_controller_config(controller['gains_file'])
+    model = worker_cache().robot(controller['robot_file'])
+    config = worker_cache().controller_config(controller['gains_file'])
     strategy = controller['strategy']
     period = 1.0 / float(controller['control_rate'])
     delay = int(run.get('command_delay', 0))

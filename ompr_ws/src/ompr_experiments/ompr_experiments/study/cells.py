@@ -167,6 +167,8 @@ def check_cells(spec, cells, workdir=None):
             raise SpecError(spec.source, _where(spec, 'command_delay'), 'command_delay >= 0, '
                             'got %r' % run['command_delay'])
     _check_planner_types(spec, cells)
+    from ompr_experiments.core.run_cache import RunCache
+    cache = RunCache()               # the files and plans the cells share, loaded once
     seen = set()
     with tempfile.TemporaryDirectory(prefix='ompr_study_check_') as tmp:
         for cell in cells:
@@ -176,7 +178,7 @@ def check_cells(spec, cells, workdir=None):
                     _plant_only(cell)
                     continue
                 seen.add(signature)
-                materialise(cell.parameters, spec.base, workdir or tmp, tmp + '/out')
+                materialise(cell.parameters, spec.base, workdir or tmp, tmp + '/out', cache)
             except CellError as error:
                 raise SpecError(spec.source, 'cell %d (%s)' % (cell.index, cell.label()),
                                 str(error))

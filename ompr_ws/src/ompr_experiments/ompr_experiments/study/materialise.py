@@ -185,9 +185,10 @@ def typed_node_values(nodes, path):
     return out
 
 
-def materialise(parameters, base, workdir, out_dir):
+def materialise(parameters, base, workdir, out_dir, cache=None):
     """Write the cell's files into workdir; return (run options, per-node parameters as
-    the batch mode's checks give them, params file, gains file, robot file).
+    the batch mode's checks give them, params file, gains file, robot file). cache: a
+    core.run_cache.RunCache for the checks' loading (a worker's, kept across cells).
 
     Raises CellError with the checks' reason (file names of workdir replaced by what they
     hold, node keys written as study addresses)."""
@@ -217,7 +218,8 @@ def materialise(parameters, base, workdir, out_dir):
     try:
         checked = batch_parameters(run['path'], run['strategy'], out_dir,
                                    duration=run.get('duration'), passes=run.get('passes'),
-                                   rate=run['rate'], seed=run['seed'], params=params)
+                                   rate=run['rate'], seed=run['seed'], params=params,
+                                   cache=cache)
     except RunConfigError as error:
         raise CellError(readable(str(error), {params: 'the cell\'s parameters',
                                               gains: 'the gains file (%s with the cell\'s '

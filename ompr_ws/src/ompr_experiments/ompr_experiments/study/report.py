@@ -236,3 +236,63 @@ def write_report(folder, out=None):
                                    for a, g in e['by_axis'].items()}}
                    for m, e in tables.items()}, stream, indent=1)
     return path
+
+
+def pivot_table(rows, row_keys, column_keys, values, scale=1.0, digits=3, where=None):
+    """A markdown table of one figure per cell: a line per distinct value of `row_keys`,
+    a column per distinct value of `column_keys` (both in the order of the cells), each
+    entry the cell's `values` times `scale` at `digits` decimals, several values joined
+    by ' -> ' (e.g. pass1.x, pass4.x). `where`: {column: value} the cells must match
+    ('a|b': either).
+    Raises ReportError when two cells fall on one entry or a key is not a column."""
+    rows = sorted(rows, key=lambda r: r.get('cell', 0))
+    for key, value in (where or {}).items():
+        rows = [r for r in rows if _same_level(r.get(key), value)]
+    present = set().union(*(r.keys() for r in rows)) if rows else set()
+    for key in list(row_keys) + list(column_keys) + list(values) + list(where or {}):
+        if key not in present:
+            raise ReportError('%s: not a column of the results (columns: %s)'
+                              % (key, ', '.join(sorted(present))))
+    lines, columns, entries = [], [], {}
+    for r in rows:
+        line = tuple(_fmt(r.get(k)) for k in row_keys)
+        column = tuple(_fmt(r.get(k)) for k in column_keys)
+        if line not in lines:
+            lines.append(line)
+        if column not in columns:
+            columns.append(column)
+        if (line, column) in entries:
+            raise ReportError('two cells at %s / %s: add a --where or a key' % (
+                ', '.join(line), ', '.join(column)))
+        if r.get('status') != 'ok':
+            entries[line, column] = 'failed'
+            continue
+        entries[line, column] = ' -> '.join(
+            '-' if not _finite(r.get(v)) else '%.*f' % (digits, r[v] * scale) for v in values)
+    head = '| %s | %s |' % (' / '.join(row_keys), ' | '.join(' '.join(c) for c in columns))
+    out = [head, '|%s' % ('---|' * (len(columns) + 1))]
+    for line in lines:
+        out.append('| %s | %s |' % (' / '.join(line), ' | '.join(
+            entries.get((line, c), '-') for c in columns)))
+    return '\n'.join(out) + '\n'
+
+
+def _same_level(value, wanted):
+    """A results.csv value against a --where text: one of its '|'-separated
+    alternatives ('15' matches 15.0)."""
+    for text in str(wanted).split('|'):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            try:
+                if float(text) == float(value):
+                    return True
+            except ValueError:
+                pass
+        elif str(value) == text:
+            return True
+    return False
+
+
+def table(folder, row_keys, column_keys, values, scale=1.0, digits=3, where=None):
+    """pivot_table of a study folder's results.csv (`study table DIR ...`)."""
+    _, rows = load(folder)
+    return pivot_table(rows, row_keys, column_keys, values, scale, digits, where)

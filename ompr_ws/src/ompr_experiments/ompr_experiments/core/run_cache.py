@@ -1,0 +1,115 @@
+"""What consecutive runs in one process load again and again, loaded once.
+
+A study worker runs many cells in one process; every cell's checks (prepare_run.prepare)
+and its batch loop (core.batch.simulate) read the same robot, gains, path-preset and
+experiment-matrix YAML files and, in a Monte Carlo of the plant, plan the same reference
+and solve the same inverse kinematics. `RunCache(memo=True)` keeps each of those per
+process: files keyed by the name as given, the resolved file's path, its mtime (ns) and
+size (an edited file is read again), plans and joint trajectories keyed by everything
+they are computed from. `DIRECT` (memo=False) is the plain, uncached loading every other
+caller gets. Cached objects are shared between runs: the batch loop, the controller and
+the metrics only read them.
+"""
+
+import json
+import os
+import threading
+
+from ompr_contour_ctrl.core.controller_config import default_gains_file, load_controller_config
+from ompr_contour_ctrl.core.trajectories import PathParameterError, plan, resolve_spec
+from ompr_contour_ctrl.core.trajectories.builders import default_presets_file, load_presets
+from ompr_kinematics.core.robot_model import default_robot_file, load_robot
+
+
+def file_key(name, default):
+    """(name as given, resolved path, mtime_ns, size) of a file (None: `default()`);
+    mtime and size None when it cannot be read (the loader then reports the problem)."""
+    path = os.path.realpath(os.path.expanduser(str(name or default())))
+    try:
+        stat = os.stat(path)
+        return (name, path, stat.st_mtime_ns, stat.st_size)
+    except OSError:
+        return (name, path, None, None)
+
+
+def _canonical(value):
+    return json.dumps(value, sort_keys=True, separators=(',', ':'), default=repr)
+
+
+class RunCache:
+    """Loaders of a run's inputs, memoised per process when memo=True (thread-safe)."""
+
+    def __init__(self, memo=True):
+        self.memo = memo
+        self._entries = {}
+        self._lock = threading.Lock()
+        self.hits = self.misses = 0
+
+    def _get(self, key, make):
+        if not self.memo:
+            return make()
+        with self._lock:
+            if key in self._entries:
+                self.hits += 1
+                return self._entries[key]
+        value = make()                       # an exception stores nothing
+        with self._lock:
+            self.misses += 1
+            return self._entries.setdefault(key, value)
+
+    def _unreadable(self, key):
+        return key[2] is None
+
+    def robot(self, robot_file=None):
+        """load_robot(robot_file) (RobotModel)."""
+        key = file_key(robot_file, default_robot_file)
+        if self._unreadable(key):
+            return load_robot(robot_file)            # its error names the file
+        return self._get(('robot',) + key, lambda: load_robot(robot_file))
+
+    def controller_config(self, gains_file=None):
+        """load_controller_config(gains_file) (ControllerConfig)."""
+        key = file_key(gains_file, default_gains_file)
+        if self._unreadable(key):
+            return load_controller_config(gains_file)
+        return self._get(('gains',) + key, lambda: load_controller_config(gains_file))
+
+    def paper_config(self, config_file):
+        """paper.load_paper_config(config_file)."""
+        from ompr_experiments.paper import load_paper_config
+        key = file_key(config_file, lambda: config_file)
+        if self._unreadable(key):
+            return load_paper_config(config_file)
+        return self._get(('paper',) + key, lambda: load_paper_config(config_file))
+
+    def resolve(self, path_name, overrides=None, presets_file=None):
+        """resolve_spec(path_name, overrides, presets_file=presets_file) (PlanSpec), the
+        presets file parsed once."""
+        if not self.memo:
+            return resolve_spec(path_name, overrides, presets_file=presets_file)
+        key = file_key(presets_file, default_presets_file)
+        try:
+            presets = self._get(('presets',) + key, lambda: load_presets(presets_file))
+        except PathParameterError:        # resolve_spec's own handling of a bad file
+            return resolve_spec(path_name, overrides, presets_file=presets_file)
+        return resolve_spec(path_name, overrides, presets=presets)
+
+    def plan_key(self, path_name, overrides, presets_file):
+        csv = path_name[4:] if str(path_name).startswith('csv:') else None
+        return (str(path_name), _canonical(overrides or {}),
+                file_key(presets_file, default_presets_file),
+                file_key(csv, lambda: csv) if csv else None)
+
+    def plan(self, path_name, overrides=None, presets_file=None):
+        """plan(resolve_spec(...)): the reference as the planner samples it (Plan)."""
+        return self._get(('plan',) + self.plan_key(path_name, overrides, presets_file),
+                         lambda: plan(self.resolve(path_name, overrides, presets_file)))
+
+    def joints(self, robot_file, plan_key, method, make):
+        """make() (the inverse solution of a plan), once per robot file, plan and
+        method."""
+        return self._get(('joints', file_key(robot_file, default_robot_file), plan_key,
+                          method), make)
+
+
+DIRECT = RunCache(memo=False)
