@@ -1,7 +1,7 @@
 """`study table DIR`: one figure per cell as the markdown tables the docs hold
 (docs/robustness.md, docs/ilc.md, docs/assumptions.md), from a results.csv written here
 by hand: lines and columns in the cells' order, the scale, several figures joined, a
-failed cell, --where, and the errors for a bad key and for two cells on one entry."""
+failed cell, yes / no, --where, and the errors for a bad key and for two cells on one entry."""
 
 import csv
 import json
@@ -10,13 +10,13 @@ from ompr_experiments.cli.study import main
 
 ROWS = [
     {'cell': 0, 'status': 'ok', 'case': 'nominal', 'path': 'line', 'q': 40.0,
-     'e': 0.0012345, 'pass1.e': 0.002, 'pass4.e': 0.0001},
+     'e': 0.0012345, 'pass1.e': 0.002, 'pass4.e': 0.0001, 'stable': True},
     {'cell': 1, 'status': 'ok', 'case': 'nominal', 'path': 'arc', 'q': 40.0,
-     'e': 0.0021, 'pass1.e': 0.003, 'pass4.e': 0.00002},
+     'e': 0.0021, 'pass1.e': 0.003, 'pass4.e': 0.00002, 'stable': False},
     {'cell': 3, 'status': 'failed', 'case': 'mass +20%', 'path': 'arc', 'q': 40.0,
-     'e': '', 'pass1.e': '', 'pass4.e': ''},
+     'e': '', 'pass1.e': '', 'pass4.e': '', 'stable': ''},
     {'cell': 2, 'status': 'ok', 'case': 'mass +20%', 'path': 'line', 'q': 15.0,
-     'e': 0.5, 'pass1.e': 0.6, 'pass4.e': 0.4},
+     'e': 0.5, 'pass1.e': 0.6, 'pass4.e': 0.4, 'stable': True},
 ]
 
 
@@ -47,6 +47,14 @@ def test_several_figures_joined_and_a_where(tmp_path, capsys):
                  '--value', 'e', '--where', 'path=line|nowhere', '--where', 'q=15|40']) == 0
     assert capsys.readouterr().out.splitlines()[2:] == [
         '| nominal | 0.001 |', '| mass +20% | 0.500 |']
+    assert main(['table', folder(tmp_path), '--rows', 'path', '--columns', 'case',
+                 '--value', 'e,pass1.e', '--join', ' / ', '--where', 'status=ok']) == 0
+    assert capsys.readouterr().out.splitlines()[2:] == [
+        '| line | 0.001 / 0.002 | 0.500 / 0.600 |', '| arc | 0.002 / 0.003 | - |']
+    assert main(['table', folder(tmp_path), '--rows', 'case', '--columns', 'path',
+                 '--value', 'stable']) == 0
+    assert capsys.readouterr().out.splitlines()[2:] == [
+        '| nominal | yes | no |', '| mass +20% | yes | failed |']
 
 
 def test_a_bad_key_and_two_cells_on_one_entry_are_refused(tmp_path, capsys):

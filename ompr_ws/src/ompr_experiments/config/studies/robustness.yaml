@@ -1,19 +1,20 @@
 # Robustness of the strategies to plant-model mismatch, measurement noise and command
 # latency (docs/robustness.md), batch mode: was benchmarks/robustness_study.py.
 #
-#   ros2 run ompr_experiments study run robustness --out /tmp/robustness   # ~54 cells
+#   ros2 run ompr_experiments study run robustness --out /tmp/robustness   # 54 cells
 #   ros2 run ompr_experiments study report /tmp/robustness
+#   (docs/robustness.md: the `study table` command of each of its tables)
 #
 # The controller always has the nominal robot model; only the simulated plant changes
 # (servo_plant options, PlantOptions) or the command reaches it d periods late
 # (command_delay: the real-time mode's latency in whole periods, made deterministic).
 # Paths: the experiment matrix's quick variants (config/paper_experiments.yaml `quick`:
 # the paper's speeds over part of the path), smooth start and stop, 1 kHz, seed 1.
-# Metric: max in-plane contour error over the whole run, settle included (A11).
+# Metric: max in-plane contour error over the motion, the settle left out (A11, M11).
 # robustness_ilc.yaml has the ff_ccc_ilc part.
 study: robustness
 description: >
-  Robustness (54 cells, ~3 min on 2 cores): pid, ccc, ff_ccc on the quick line and arc
+  Robustness (54 cells, ~1 min on 2 cores): pid, ccc, ff_ccc on the quick line and arc
   against mass and friction mismatch, encoder-level noise and 2 / 5 periods of latency.
 mode: batch
 fixed:

@@ -4,7 +4,8 @@
                                        [--scheduler tcp://HOST:8786] [--retry-failed]
     ros2 run ompr_experiments study report DIR [--out REPORT_DIR]
     ros2 run ompr_experiments study table DIR --rows KEYS --columns KEYS --value FIGURES
-                                         [--scale X] [--digits N] [--where KEY=VALUE ...]
+                                         [--scale X] [--digits N] [--join TEXT]
+                                         [--where KEY=VALUE ...]
     ros2 run ompr_experiments study tune SPEC --out DIR [--trials N] [--workers N]
                                         [--scheduler ADDRESS] [--no-validate]
     ros2 run ompr_experiments study list
@@ -49,6 +50,8 @@ def build_parser():
     pivot.add_argument('--scale', type=float, default=1.0,
                        help='factor on the figures (1000: mm -> um)')
     pivot.add_argument('--digits', type=int, default=3, help='decimals (default 3)')
+    pivot.add_argument('--join', default=' -> ', help='text between the figures of an '
+                       'entry (default " -> ")')
     pivot.add_argument('--where', action='append', default=[], metavar='KEY=VALUE',
                        help='only the cells with this value, or one of V1|V2 '
                        '(repeatable)')
@@ -128,8 +131,8 @@ def _table(args):
     split = [[k.strip() for k in text.split(',') if k.strip()]
              for text in (args.rows, args.columns, args.value)]
     try:
-        print(table(args.dir, *split, scale=args.scale, digits=args.digits, where=where),
-              end='')
+        print(table(args.dir, *split, scale=args.scale, digits=args.digits, where=where,
+                    join=args.join), end='')
     except ReportError as error:
         print('study: error: %s' % error, file=sys.stderr)
         return 2

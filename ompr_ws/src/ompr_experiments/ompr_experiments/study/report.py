@@ -238,12 +238,13 @@ def write_report(folder, out=None):
     return path
 
 
-def pivot_table(rows, row_keys, column_keys, values, scale=1.0, digits=3, where=None):
+def pivot_table(rows, row_keys, column_keys, values, scale=1.0, digits=3, where=None,
+                join=' -> '):
     """A markdown table of one figure per cell: a line per distinct value of `row_keys`,
     a column per distinct value of `column_keys` (both in the order of the cells), each
     entry the cell's `values` times `scale` at `digits` decimals, several values joined
-    by ' -> ' (e.g. pass1.x, pass4.x). `where`: {column: value} the cells must match
-    ('a|b': either).
+    by `join` (e.g. pass1.x -> pass4.x); a true / false figure as yes / no. `where`:
+    {column: value} the cells must match ('a|b': either).
     Raises ReportError when two cells fall on one entry or a key is not a column."""
     rows = sorted(rows, key=lambda r: r.get('cell', 0))
     for key, value in (where or {}).items():
@@ -267,14 +268,19 @@ def pivot_table(rows, row_keys, column_keys, values, scale=1.0, digits=3, where=
         if r.get('status') != 'ok':
             entries[line, column] = 'failed'
             continue
-        entries[line, column] = ' -> '.join(
-            '-' if not _finite(r.get(v)) else '%.*f' % (digits, r[v] * scale) for v in values)
+        entries[line, column] = join.join(_entry(r.get(v), scale, digits) for v in values)
     head = '| %s | %s |' % (' / '.join(row_keys), ' | '.join(' '.join(c) for c in columns))
     out = [head, '|%s' % ('---|' * (len(columns) + 1))]
     for line in lines:
         out.append('| %s | %s |' % (' / '.join(line), ' | '.join(
             entries.get((line, c), '-') for c in columns)))
     return '\n'.join(out) + '\n'
+
+
+def _entry(value, scale, digits):
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    return '%.*f' % (digits, value * scale) if _finite(value) else '-'
 
 
 def _same_level(value, wanted):
@@ -292,7 +298,8 @@ def _same_level(value, wanted):
     return False
 
 
-def table(folder, row_keys, column_keys, values, scale=1.0, digits=3, where=None):
+def table(folder, row_keys, column_keys, values, scale=1.0, digits=3, where=None,
+          join=' -> '):
     """pivot_table of a study folder's results.csv (`study table DIR ...`)."""
     _, rows = load(folder)
-    return pivot_table(rows, row_keys, column_keys, values, scale, digits, where)
+    return pivot_table(rows, row_keys, column_keys, values, scale, digits, where, join)
