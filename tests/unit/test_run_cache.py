@@ -58,3 +58,14 @@ def test_an_edited_file_is_read_again(tmp_path):
     again = cache.controller_config(str(gains))
     assert again is not first
     assert again.strategy('ccc').cross_coupling_controller.kp == kp + 0.25
+
+
+def test_only_the_most_recent_plans_are_kept():
+    cache = RunCache(plans_kept=2)
+    plans = [cache.plan('line', {'duration': d}) for d in (0.2, 0.3, 0.4)]
+    assert [round(float(p.samples.time[-1]), 6) for p in plans] == [0.2, 0.3, 0.4]
+    assert cache.plan('line', {'duration': 0.4}) is plans[2]      # kept
+    assert cache.plan('line', {'duration': 0.3}) is plans[1]
+    again = cache.plan('line', {'duration': 0.2})                   # dropped: planned again
+    assert again is not plans[0]
+    assert np.array_equal(again.samples.position, plans[0].samples.position)

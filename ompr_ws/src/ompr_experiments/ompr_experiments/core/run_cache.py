@@ -6,11 +6,13 @@ experiment-matrix YAML files and, in a Monte Carlo of the plant, plan the same r
 and solve the same inverse kinematics. `RunCache(memo=True)` keeps each of those per
 process: files keyed by the name as given, the resolved file's path, its mtime (ns) and
 size (an edited file is read again), plans and joint trajectories keyed by everything
-they are computed from. `DIRECT` (memo=False) is the plain, uncached loading every other
-caller gets. Cached objects are shared between runs: the batch loop, the controller and
-the metrics only read them.
+they are computed from, the most recent PLANS_KEPT of each (a sweep of a planner
+parameter gives every cell a plan of its own: a few MB each). `DIRECT` (memo=False) is the
+plain, uncached loading every other caller gets. Cached objects are shared between runs:
+the batch loop, the controller and the metrics only read them.
 """
 
+import collections
 import json
 import os
 import threading
@@ -19,6 +21,9 @@ from ompr_contour_ctrl.core.controller_config import default_gains_file, load_co
 from ompr_contour_ctrl.core.trajectories import PathParameterError, plan, resolve_spec
 from ompr_contour_ctrl.core.trajectories.builders import default_presets_file, load_presets
 from ompr_kinematics.core.robot_model import default_robot_file, load_robot
+
+PLANS_KEPT = 8          # plans and inverse solutions kept (least recently used dropped)
+_BOUNDED = ('plan', 'joints')
 
 
 def file_key(name, default):
@@ -39,9 +44,10 @@ def _canonical(value):
 class RunCache:
     """Loaders of a run's inputs, memoised per process when memo=True (thread-safe)."""
 
-    def __init__(self, memo=True):
+    def __init__(self, memo=True, plans_kept=PLANS_KEPT):
         self.memo = memo
-        self._entries = {}
+        self.plans_kept = plans_kept
+        self._entries = collections.OrderedDict()
         self._lock = threading.Lock()
         self.hits = self.misses = 0
 
@@ -51,11 +57,17 @@ class RunCache:
         with self._lock:
             if key in self._entries:
                 self.hits += 1
+                self._entries.move_to_end(key)
                 return self._entries[key]
         value = make()                       # an exception stores nothing
         with self._lock:
             self.misses += 1
-            return self._entries.setdefault(key, value)
+            value = self._entries.setdefault(key, value)
+            if key[0] in _BOUNDED:
+                kept = [k for k in self._entries if k[0] == key[0]]
+                for old in kept[:max(0, len(kept) - self.plans_kept)]:
+                    del self._entries[old]
+            return value
 
     def _unreadable(self, key):
         return key[2] is None
