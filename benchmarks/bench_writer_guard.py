@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""What knowing each message's writer costs (ompr_kinematics.writer_guard, issue 18).
+"""What knowing each message's writer costs (ompr_kinematics.ros.writer_guard, issue 18).
 
 One process, one context, the executor of the nodes (make_executor: EventsExecutor): a
 publisher node writes a burst of `--messages` joint states (the plant's, 5 axes) into a
@@ -43,8 +43,8 @@ def _one_round(kind, messages, context, index):
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
-    from ompr_kinematics.ros_common import make_executor
-    from ompr_kinematics.writer_guard import GuardedSubscription
+    from ompr_kinematics.ros.node_runner import make_executor
+    from ompr_kinematics.ros.writer_guard import GuardedSubscription
 
     qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=messages,
                      reliability=ReliabilityPolicy.RELIABLE)

@@ -112,7 +112,7 @@ def payloads(k, q0):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from ompr_contour_ctrl.core.trajectories import build_trajectory
-    from ompr_kinematics.conversions import joint_samples_to_msg, task_samples_to_msg
+    from ompr_kinematics.ros.conversions import joint_samples_to_msg, task_samples_to_msg
     from ompr_kinematics.core.robot import OmprRobot
     from ompr_kinematics.core.robot_model import AXIS_NAMES, load_robot
     from ompr_msgs.msg import (ContourError, Fault, JointReference, ServoCommand,

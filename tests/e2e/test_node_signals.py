@@ -1,6 +1,6 @@
 """SIGINT and SIGTERM at several moments of a node's start-up (`ros2 run` processes, the
 signal sent to the `ros2` process, which forwards it): every node stops promptly, without
-a traceback, SIGINT with exit 0 and SIGTERM with exit 143 (ompr_kinematics.startup).
+a traceback, SIGINT with exit 0 and SIGTERM with exit 143 (ompr_kinematics.ros.startup).
 
 Moments: `early` (the node's signal handling has just been installed, before its heavy
 imports: /proc shows SIGTERM caught), `importing` (0.3 s later: numpy, numba's kernels,

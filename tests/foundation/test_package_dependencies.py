@@ -142,3 +142,58 @@ def test_the_check_finds_an_undeclared_import(tmp_path):
     problems = undeclared('ompr_kinematics', tmp_path / 'src', tmp_path)
     assert [p.split(' ')[0] for p in problems] == ['mcap', 'ompr_contour_ctrl']
     assert 'ompr_kinematics/ompr_kinematics/m.py:8' in problems[1]
+
+
+# The three layers (docs/architecture.md, "Three layers"): what each may not import.
+MESSAGE_PACKAGES = ('rclpy', 'ompr_msgs', 'sensor_msgs', 'geometry_msgs', 'nav_msgs',
+                    'std_msgs', 'builtin_interfaces', 'rosgraph_msgs', 'diagnostic_msgs',
+                    'visualization_msgs', 'rcl_interfaces', 'rosidl_runtime_py')
+
+
+def layer_violations(src=SRC):
+    """['file:line imports X'] for a core module importing ROS (rclpy, a message package,
+    an adapter module of ompr_kinematics.ros, a node) and for an adapter importing a node."""
+    problems = []
+    for package in PYTHON_PACKAGES:
+        for path in sorted((src / package / package).rglob('*.py')):
+            relative = path.relative_to(src / package / package).parts
+            layer = 'core' if relative[0] == 'core' else 'ros' if relative[0] == 'ros' else None
+            if layer is None:
+                continue
+            tree = ast.parse(path.read_text(encoding='utf-8'), str(path))
+            for node in ast.walk(tree):
+                if isinstance(node, ast.Import):
+                    names = [alias.name for alias in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                    names = [node.module]
+                else:
+                    continue
+                for name in names:
+                    parts = name.split('.')
+                    bad = '.nodes' in '.' + '.'.join(parts[1:2]) or \
+                        (layer == 'core' and (parts[0] in MESSAGE_PACKAGES or
+                                              parts[1:2] == ['ros']))
+                    if bad:
+                        problems.append('%s:%d imports %s' % (path.relative_to(src),
+                                                              node.lineno, name))
+    return problems
+
+
+def test_cores_import_no_ros_and_adapters_no_nodes():
+    assert layer_violations() == []
+
+
+def test_the_layer_check_finds_a_core_importing_rclpy(tmp_path):
+    core = tmp_path / 'ompr_kinematics' / 'ompr_kinematics' / 'core'
+    core.mkdir(parents=True)
+    (core / 'bad.py').write_text('from rclpy.node import Node\n'
+                                 'from ompr_kinematics.ros.qos import LATCHED\n')
+    ros = tmp_path / 'ompr_kinematics' / 'ompr_kinematics' / 'ros'
+    ros.mkdir()
+    (ros / 'bad.py').write_text('def f():\n    from ompr_sim_plant.nodes import servo_plant\n')
+    for package in PYTHON_PACKAGES[1:]:
+        (tmp_path / package / package).mkdir(parents=True)
+    assert layer_violations(tmp_path) == [
+        'ompr_kinematics/ompr_kinematics/core/bad.py:1 imports rclpy.node',
+        'ompr_kinematics/ompr_kinematics/core/bad.py:2 imports ompr_kinematics.ros.qos',
+        'ompr_kinematics/ompr_kinematics/ros/bad.py:2 imports ompr_sim_plant.nodes']

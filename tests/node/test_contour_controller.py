@@ -16,11 +16,11 @@ from sensor_msgs.msg import JointState
 
 from ompr_contour_ctrl.core.trajectories import build_trajectory, path_from_parameters
 from ompr_contour_ctrl.nodes.contour_controller import ContourControllerNode
-from ompr_kinematics.conversions import joint_samples_to_msg
+from ompr_kinematics.ros.conversions import joint_samples_to_msg
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import AXIS_NAMES, load_robot
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
-from ompr_kinematics.ros_common import FAULT_QOS, LATCHED
+from ompr_kinematics.ros.qos import FAULT_QOS, LATCHED
 
 STREAM = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 MODEL = load_robot()

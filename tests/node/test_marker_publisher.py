@@ -16,9 +16,10 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from ompr_experiments.nodes.marker_publisher import PARAMETER_NAMES, MarkerPublisher
-from ompr_kinematics.conversions import task_samples_to_msg
+from ompr_kinematics.ros.conversions import task_samples_to_msg
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError
-from ompr_kinematics.ros_common import LATCHED, UnknownParameterError
+from ompr_kinematics.ros.node_runner import UnknownParameterError
+from ompr_kinematics.ros.qos import LATCHED
 from ompr_msgs.msg import ContourError, TaskReference
 
 STREAM = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)

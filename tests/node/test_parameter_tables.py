@@ -9,7 +9,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ompr_kinematics.parameter_table import ParameterValueError, parameter_problems
+from ompr_kinematics.ros.parameter_table import ParameterValueError, parameter_problems
 
 
 def _tables():

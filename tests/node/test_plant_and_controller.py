@@ -1,5 +1,5 @@
 """The composed process `ros2 run ompr_experiments plant_and_controller` (the plant and
-the controller in one process, ros_common.run_node with companions): a bad parameter of
+the controller in one process, node_runner.run_node with companions): a bad parameter of
 either node is named with its node and exits 2 before anything moves, and when a callback
 in the process raises, the plant first raises its Fault (node_error) and delivers it, then
 the process exits 1 with the traceback. The composed lock-step run itself is in
@@ -14,7 +14,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from support import kill_if_running, run_python
 
-from ompr_kinematics.ros_common import FAULT_QOS
+from ompr_kinematics.ros.qos import FAULT_QOS
 from ompr_msgs.msg import Fault
 
 COMMAND = ['ros2', 'run', 'ompr_experiments', 'plant_and_controller']
@@ -49,7 +49,7 @@ FAILING_PROCESS = textwrap.dedent('''
     import sys
     from rclpy.node import Node
     from ompr_contour_ctrl.nodes.contour_controller import ContourControllerNode
-    from ompr_kinematics.ros_common import run_node
+    from ompr_kinematics.ros.node_runner import run_node
     from ompr_sim_plant.nodes.servo_plant import ServoPlantNode
 
     class FailingNode(Node):

@@ -20,7 +20,7 @@ from std_msgs.msg import String
 
 from ompr_experiments.core import bag_metadata as bm
 from ompr_experiments.nodes.recorder import Recorder, RecorderError, offered_profile
-from ompr_kinematics.ros_common import FAULT_QOS, LATCHED
+from ompr_kinematics.ros.qos import FAULT_QOS, LATCHED
 
 STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)

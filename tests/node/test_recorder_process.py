@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 
 from ompr_experiments.core import bag_metadata as bm
 from ompr_experiments.core import repair
-from ompr_kinematics.ros_common import LATCHED
+from ompr_kinematics.ros.qos import LATCHED
 
 STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 N = 2000

@@ -9,14 +9,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ompr_kinematics.conversions import (msg_to_joint_samples, msg_to_task_samples,
+from ompr_kinematics.ros.conversions import (msg_to_joint_samples, msg_to_task_samples,
                                          task_samples_to_msg)
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
 from ompr_kinematics.core.samples import TaskSamples
 from ompr_kinematics.nodes.serial_inverse_solver import (FAULT_TOPIC, JOINT_TOPIC, TASK_TOPIC,
                                                          SerialInverseSolver)
-from ompr_kinematics.ros_common import FAULT_QOS, LATCHED
+from ompr_kinematics.ros.qos import FAULT_QOS, LATCHED
 from ompr_msgs.msg import Fault, JointReference, TaskReference
 
 ROBOT_FILE = str(pathlib.Path(__file__).resolve().parents[2] / 'ompr_ws' / 'src' /

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 
-from ompr_kinematics.conversions import joint_samples_to_msg
+from ompr_kinematics.ros.conversions import joint_samples_to_msg
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import AXIS_NAMES, load_robot
 from ompr_kinematics.core.samples import TaskSamples

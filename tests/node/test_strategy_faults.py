@@ -17,10 +17,10 @@ from sensor_msgs.msg import JointState
 from ompr_contour_ctrl.core.strategies import Strategy, registry
 from ompr_contour_ctrl.core.trajectories import build_trajectory
 from ompr_contour_ctrl.nodes.contour_controller import ContourControllerNode
-from ompr_kinematics.conversions import joint_samples_to_msg
+from ompr_kinematics.ros.conversions import joint_samples_to_msg
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import load_robot
-from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM
+from ompr_kinematics.ros.qos import FAULT_QOS, LATCHED, STREAM
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
 from ompr_sim_plant.nodes.servo_plant import ServoPlantNode
 

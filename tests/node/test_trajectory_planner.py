@@ -21,8 +21,8 @@ from ompr_contour_ctrl.conversions import path_positions
 from ompr_contour_ctrl.core.frenet import archimedean_length
 from ompr_contour_ctrl.core.trajectories import PathParameterError, path_from_parameters
 from ompr_contour_ctrl.nodes.trajectory_planner import TrajectoryPlanner
-from ompr_kinematics.conversions import msg_to_task_samples
-from ompr_kinematics.ros_common import LATCHED
+from ompr_kinematics.ros.conversions import msg_to_task_samples
+from ompr_kinematics.ros.qos import LATCHED
 
 SPIRAL_LENGTH = float(archimedean_length(0.04 / math.pi, 5 * math.pi))
 

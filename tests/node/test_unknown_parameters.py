@@ -5,8 +5,8 @@ against before any node starts) is exactly what the node declares; the shared ex
 import pytest
 from rclpy.parameter import Parameter
 
-from ompr_kinematics.ros_common import (ROS_OWN_PARAMETERS, UnknownParameterError,
-                                        make_executor, unknown_parameters)
+from ompr_kinematics.ros.node_runner import UnknownParameterError, make_executor
+from ompr_kinematics.ros.parameter_table import ROS_OWN_PARAMETERS, unknown_parameters
 
 
 def _nodes():

@@ -22,7 +22,7 @@ from ompr_experiments.core import message_codec
 from ompr_experiments.core.bag_writer import BagWriter
 from ompr_experiments.core.recorded_topics import GRAPH_TOPICS_BY_NAME
 from ompr_experiments.core.run_data import RunData
-from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
+from ompr_kinematics.ros.conversions import msg_to_joint_samples, msg_to_task_samples
 from ompr_kinematics.core.robot_model import AXIS_NAMES
 from support import REPO
 

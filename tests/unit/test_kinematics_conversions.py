@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from ompr_kinematics.conversions import (joint_samples_to_msg, msg_to_joint_samples,
+from ompr_kinematics.ros.conversions import (joint_samples_to_msg, msg_to_joint_samples,
                                          msg_to_task_samples, path_parameters_to_yaml,
                                          task_samples_to_msg, yaml_to_path_parameters)
 from ompr_kinematics.core.robot import OmprRobot

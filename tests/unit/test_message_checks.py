@@ -11,7 +11,7 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from ompr_contour_ctrl.core.trajectories import PATH_TYPES, build_trajectory
-from ompr_kinematics.conversions import joint_samples_to_msg, task_samples_to_msg
+from ompr_kinematics.ros.conversions import joint_samples_to_msg, task_samples_to_msg
 from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_contour_error,
                                                  check_joint_reference, check_joint_state,
                                                  check_servo_command, check_task_reference)

@@ -1,4 +1,4 @@
-"""The parameter table machinery (ompr_kinematics.parameter_table, pure): the ROS type of
+"""The parameter table machinery (ompr_kinematics.ros.parameter_table, pure): the ROS type of
 a value as rclpy gives it, the rules of one parameter (type, range, choices, length), and
 the check of a parameter file section naming file, node, key, value and rule."""
 
@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
+from ompr_kinematics.ros.parameter_table import (Param, ParameterTable, ParameterValueError,
                                              check_parameter_values, parameter_problems,
                                              value_type)
 

@@ -1,4 +1,4 @@
-"""ompr_kinematics.startup in this process: a signal raises Interrupted (a
+"""ompr_kinematics.ros.startup in this process: a signal raises Interrupted (a
 KeyboardInterrupt) once, later ones are only recorded; one swallowed where Python ignores
 exceptions (a weakref callback) comes again; the exit status rule; uninstall puts the
 previous handlers back."""
@@ -11,7 +11,7 @@ import weakref
 
 import pytest
 
-from ompr_kinematics import startup
+from ompr_kinematics.ros import startup
 
 
 @pytest.fixture

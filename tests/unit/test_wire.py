@@ -1,4 +1,4 @@
-"""The hot-path wire images and readers (ompr_kinematics.wire, the plant's StateImages)
+"""The hot-path wire images and readers (ompr_kinematics.ros.wire, the plant's StateImages)
 against rclpy's own serializer and an independent CDR reader (rosbags)."""
 
 import math
@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from ompr_kinematics.core.frames import quaternion_from_matrix
 from ompr_kinematics.core.robot_model import AXIS_NAMES
-from ompr_kinematics.wire import (STAMP_FIELDS, CdrError, JointStateReader, MessageImage,
+from ompr_kinematics.ros.wire import (STAMP_FIELDS, CdrError, JointStateReader, MessageImage,
                                   read_contour_error_world, read_joint_state, read_pose_position,
                                   read_servo_command, read_twist_linear)
 from ompr_msgs.msg import ContourError, ServoCommand

@@ -1,5 +1,5 @@
 """TaskSamples -> nav_msgs/Path (the TaskReference converters are
-ompr_kinematics.conversions).
+ompr_kinematics.ros.conversions).
 
 The only module of ompr_contour_ctrl outside nodes/ that imports message packages.
 nav_msgs/Path needs one PoseStamped per sample (a loop of message constructions, the

@@ -1,8 +1,8 @@
 """The node executables of ompr_contour_ctrl (setup.py console_scripts): each installs the
-signal handling of ompr_kinematics.startup before it imports its node module, so that
+signal handling of ompr_kinematics.ros.startup before it imports its node module, so that
 SIGINT / SIGTERM end the process promptly and cleanly from its first moment on."""
 
-from ompr_kinematics.startup import run
+from ompr_kinematics.ros.startup import run
 
 
 def trajectory_planner():

@@ -5,7 +5,7 @@ the file, keeping of each message only the numbers RunData needs in compact colu
 (about 0.4 kB per control step; the message is dropped), and settles the order at the
 end with a stable sort by log time, so the result is that of a reader going through the
 messages in log-time order. The per-step messages are parsed from their CDR bytes
-(ompr_kinematics.wire's readers and three small ones here); any other layout, and every
+(ompr_kinematics.ros.wire's readers and three small ones here); any other layout, and every
 message of `iter_messages` / `read_messages` (log-time order), goes through rclpy's own
 CDR deserializer into the installed message types (this module therefore needs the ROS
 environment, unlike core/). Republished plant states (lock-step: state k sent again
@@ -34,11 +34,11 @@ from ompr_msgs.msg import (ContourError, Fault, JointReference, RunDescription, 
 from sensor_msgs.msg import JointState
 import yaml
 
-from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
+from ompr_kinematics.ros.conversions import msg_to_joint_samples, msg_to_task_samples
 from ompr_kinematics.core.message_checks import (MessageProblem, check_joint_reference,
                                                  check_task_reference)
 from ompr_kinematics.core.robot_model import AXIS_NAMES
-from ompr_kinematics.wire import (CdrError, JointStateReader, read_contour_error_world,
+from ompr_kinematics.ros.wire import (CdrError, JointStateReader, read_contour_error_world,
                                   read_pose_position, read_servo_command, read_twist_linear)
 
 from .core.run_data import RunData

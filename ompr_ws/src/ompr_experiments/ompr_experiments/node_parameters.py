@@ -6,13 +6,13 @@ against them before any node starts.
     node_tables(path_type)['servo_plant']['mass_scale'].rule()  # 'a double in [0.1, 10]'
     check_parameter_file(user, 'my.yaml', path_type)     # ParameterValueError naming them
 
-Each node module holds its own table (`PARAMETERS`, ompr_kinematics.parameter_table); the
+Each node module holds its own table (`PARAMETERS`, ompr_kinematics.ros.parameter_table); the
 planner's depends on the path type (trajectory_planner.parameter_table). Used by
 ompr_experiments.cli.prepare_run (run_experiment.sh and the batch mode) and by the catalog
 (ompr_experiments.cli.catalog).
 """
 
-from ompr_kinematics.parameter_table import (ParameterTable, ParameterValueError,
+from ompr_kinematics.ros.parameter_table import (ParameterTable, ParameterValueError,
                                              find_problems)
 
 ALL_SECTION = '**'            # '/**' of a parameter file (prepare_run strips the '/')

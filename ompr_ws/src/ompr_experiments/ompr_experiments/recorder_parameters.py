@@ -5,7 +5,7 @@ declares it.
 
 from ompr_experiments.core.bag_writer import DEFAULT_CHUNK_SIZE
 from ompr_experiments.core.recorded_topics import DEFAULT_TOPIC_NAMES
-from ompr_kinematics.parameter_table import Param, ParameterTable
+from ompr_kinematics.ros.parameter_table import Param, ParameterTable
 
 NODE_NAME = 'recorder'
 # The node's parameters (declared at once; prepare_run checks parameter files against

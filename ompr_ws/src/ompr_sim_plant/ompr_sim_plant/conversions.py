@@ -11,7 +11,7 @@ from sensor_msgs.msg import JointState
 from ompr_msgs.msg import ServoCommand
 
 from ompr_kinematics.core.frames import quaternion_from_matrix
-from ompr_kinematics.wire import STAMP_FIELDS, CdrError, MessageImage, read_servo_command
+from ompr_kinematics.ros.wire import STAMP_FIELDS, CdrError, MessageImage, read_servo_command
 
 from .core.plant import MODE_HOLD, MODE_RUN, PlantCommand
 
@@ -88,7 +88,7 @@ class ServoCommandReader:
 
 
 class StateImages:
-    """The plant's per-step messages as CDR images written in place (ompr_kinematics.wire):
+    """The plant's per-step messages as CDR images written in place (ompr_kinematics.ros.wire):
     sensor_msgs/JointState (names `names`, measured position / velocity, effort),
     geometry_msgs/PoseStamped (the true tool point S and the tool frame, z = w, world) and
     TwistStamped (tool point velocity and angular velocity, world), rosgraph_msgs/Clock.
@@ -154,7 +154,7 @@ class StateImages:
 
 def read_servo_command_bytes(data):
     """A raw /ompr/servo_command (CDR bytes) -> a ServoCommand-like view with numpy arrays
-    (ompr_kinematics.wire), or the deserialized message when the fast reader does not
+    (ompr_kinematics.ros.wire), or the deserialized message when the fast reader does not
     parse it (a sender of another layout: the ordinary, checked path)."""
     try:
         return read_servo_command(data)

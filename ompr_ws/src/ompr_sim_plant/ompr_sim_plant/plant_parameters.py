@@ -4,8 +4,8 @@ table without starting a node; nodes/servo_plant.py declares it.
 """
 
 from ompr_kinematics.core.robot_model import AXIS_NAMES
-from ompr_kinematics.parameter_table import Param, ParameterTable
-from ompr_kinematics.writer_guard import POLICIES
+from ompr_kinematics.ros.parameter_table import Param, ParameterTable
+from ompr_kinematics.ros.writer_guard import POLICIES
 
 from .core.plant_io import PlantOptions
 

@@ -10,7 +10,7 @@ docs/architecture.md; against a real-time plant the same answers are simply the 
 command).
 
 Inputs (docs/architecture.md, "Validation of the inputs"): both topics are taken from one
-writer each, the graph's own (ompr_kinematics.writer_guard: the writer of the first
+writer each, the graph's own (ompr_kinematics.ros.writer_guard: the writer of the first
 accepted message, known by its publisher GID); another writer's messages are dropped and
 counted and the writer is reported once (log, Fault foreign_writer, /diagnostics), and
 with foreign_writers: fault the controller holds. Every field is checked
@@ -29,15 +29,16 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from ompr_kinematics.conversions import msg_to_joint_samples
+from ompr_kinematics.ros.conversions import msg_to_joint_samples
 from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_joint_reference,
                                                  check_joint_state, check_stamp)
 from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
 from ompr_kinematics.core.samples import control_period_ns
-from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
-from ompr_kinematics.ros_common import FAULT_QOS, LATCHED, STREAM, check_parameters, run_node
-from ompr_kinematics.wire import STAMP_FIELDS, CdrError, JointStateReader, MessageImage
-from ompr_kinematics.writer_guard import POLICIES, GuardedInput, GuardedNode
+from ompr_kinematics.ros.parameter_table import Param, ParameterTable, declare_table
+from ompr_kinematics.ros.node_runner import check_parameters, run_node
+from ompr_kinematics.ros.qos import FAULT_QOS, LATCHED, STREAM
+from ompr_kinematics.ros.wire import STAMP_FIELDS, CdrError, JointStateReader, MessageImage
+from ompr_kinematics.ros.writer_guard import POLICIES, GuardedInput, GuardedNode
 from ompr_msgs.msg import ContourError, Fault, JointReference, ServoCommand
 
 from ompr_contour_ctrl.core.controller import ContourController
@@ -109,7 +110,7 @@ class ContourControllerNode(GuardedNode, Node):
         self.faulted = False
         # the per-step outputs as serialized messages written in place (MODE_RUN commands;
         # hold commands are ordinary messages), joint states taken raw: no Python message
-        # objects per step (ompr_kinematics.wire)
+        # objects per step (ompr_kinematics.ros.wire)
         command = ServoCommand()
         command.mode = ServoCommand.MODE_RUN
         self.command_image = MessageImage(command, serialize_message, dict(
@@ -226,7 +227,7 @@ class ContourControllerNode(GuardedNode, Node):
 
     def on_joint_state(self, msg, k, index, writer):
         """A checked JointState of step k (or a view of one, its arrays numpy:
-        ompr_kinematics.wire); `index`: the position of each AXIS_NAMES entry in its
+        ompr_kinematics.ros.wire); `index`: the position of each AXIS_NAMES entry in its
         arrays, None for that order."""
         if k < self.last_step:
             return                                   # older than what we answered: ignore
@@ -316,7 +317,7 @@ class ContourControllerNode(GuardedNode, Node):
 
 def main(args=None):
     """Spin until Ctrl-C / SIGTERM (exit 0); a bad configuration (also an unknown
-    parameter) exits 2. The executor is ros_common.make_executor's (EventsExecutor)."""
+    parameter) exits 2. The executor is node_runner.make_executor's (EventsExecutor)."""
     return run_node(ContourControllerNode, NODE_NAME, args=args,
                     config_errors=(RobotConfigError, ControllerConfigError))
 

@@ -26,7 +26,7 @@ import sys
 
 import numpy as np
 
-from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
+from ompr_kinematics.ros.parameter_table import (Param, ParameterTable, ParameterValueError,
                                              check_parameter_values)
 
 _STRATEGY_ALL = 'all'

@@ -31,10 +31,11 @@ from rclpy.node import Node
 from nav_msgs.msg import Path as PathMsg
 from ompr_msgs.msg import TaskReference
 
-from ompr_kinematics.conversions import task_samples_to_msg
-from ompr_kinematics.parameter_table import (Param, ParameterTable, ParameterValueError,
+from ompr_kinematics.ros.conversions import task_samples_to_msg
+from ompr_kinematics.ros.parameter_table import (Param, ParameterTable, ParameterValueError,
                                              declare_table, unknown_parameters)
-from ompr_kinematics.ros_common import LATCHED, run_node
+from ompr_kinematics.ros.node_runner import run_node
+from ompr_kinematics.ros.qos import LATCHED
 
 from ompr_contour_ctrl.conversions import path_from_samples
 from ompr_contour_ctrl.core.trajectories import (SURFACE_PARAMS, TIMING_PARAMS,
@@ -168,7 +169,7 @@ class TrajectoryPlanner(Node):
 
 def main(args=None):
     """Plan, publish, spin until Ctrl-C (exit 0) / SIGTERM (exit 143); an invalid
-    parameter exits 2 (ros_common.run_node)."""
+    parameter exits 2 (node_runner.run_node)."""
     return run_node(TrajectoryPlanner, NODE_NAME, args=args)
 
 

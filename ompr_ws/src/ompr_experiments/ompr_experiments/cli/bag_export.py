@@ -141,7 +141,7 @@ def _sample_rows(samples, names):
 
 def _reference_layouts():
     """{topic: (rows of its last message)} of the trajectory references."""
-    from ompr_kinematics.conversions import msg_to_joint_samples, msg_to_task_samples
+    from ompr_kinematics.ros.conversions import msg_to_joint_samples, msg_to_task_samples
     from ompr_kinematics.core.robot_model import AXIS_NAMES
     xyz = ('x', 'y', 'z')
     task = [(f, xyz) for f in ('position', 'velocity', 'acceleration', 'tangent', 'normal',

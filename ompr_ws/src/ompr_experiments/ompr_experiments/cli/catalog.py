@@ -8,7 +8,7 @@
 
 Everything listed comes from the code the nodes run: the presets file and the path types
 of ompr_contour_ctrl.core.trajectories, and each node's parameter table
-(ompr_kinematics.parameter_table; ompr_experiments.node_parameters). A parameter file for
+(ompr_kinematics.ros.parameter_table; ompr_experiments.node_parameters). A parameter file for
 scripts/run_experiment.sh --params has one section per node: `NODE: {ros__parameters:
 {name: value}}`, and every value is checked against these tables before any node starts.
 Exit codes: 0, 2 for an unknown subcommand or node.

@@ -42,7 +42,7 @@ from ompr_experiments.cli.run_output import (LOGS_DIR, OutputError, check_output
                                              create_output)
 from ompr_kinematics.core.robot_model import RobotConfigError, default_robot_file
 from ompr_kinematics.core.samples import control_period_ns
-from ompr_kinematics.parameter_table import ParameterValueError
+from ompr_kinematics.ros.parameter_table import ParameterValueError
 from ompr_experiments.core.run_cache import DIRECT
 from ompr_experiments.node_parameters import check_parameter_file
 

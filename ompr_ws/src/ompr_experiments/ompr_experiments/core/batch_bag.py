@@ -49,7 +49,7 @@ def _flat(values):
 
 
 def task_reference(task, stamp_ns, frame_id='world'):
-    """ompr_msgs/TaskReference fields of a TaskSamples (as ompr_kinematics.conversions)."""
+    """ompr_msgs/TaskReference fields of a TaskSamples (as ompr_kinematics.ros.conversions)."""
     n = task.sample_count
     msg = {'header': _header(stamp_ns, frame_id), 'path_name': str(task.path_name or ''),
            'path_parameters_yaml': path_parameters_yaml(task.path_parameters),

@@ -2,7 +2,7 @@
 
     ros2 run ompr_experiments marker_publisher --ros-args -p rate:=30.0 -p error_gain:=1000.0
 
-Subscribes (raw CDR, read by ompr_kinematics.wire; best effort, the newest 1000 samples):
+Subscribes (raw CDR, read by ompr_kinematics.ros.wire; best effort, the newest 1000 samples):
   /joint_states         sensor_msgs/JointState      the plant's per-step state
   /ompr/contour_error   ompr_msgs/ContourError      the controller's, one per step
   /ompr/task_reference  ompr_msgs/TaskReference     latched: the path, the reference velocity
@@ -21,7 +21,7 @@ without it when the next state due comes first or 0.25 s (wall) have passed (the
 state of a run has no command).
 
 Inputs (docs/architecture.md, "Validation of the inputs"): each topic is taken from one
-writer, the graph's own (ompr_kinematics.writer_guard, by publisher GID); another writer's
+writer, the graph's own (ompr_kinematics.ros.writer_guard, by publisher GID); another writer's
 messages are dropped and counted, the writer reported once in the log and on
 /diagnostics. Every field of what is drawn is checked (ompr_kinematics.core.message_checks:
 the task reference on arrival, a joint state when it is due, a contour error when its
@@ -51,16 +51,17 @@ from ompr_experiments.core.marker_cdr import encode_marker_array
 from ompr_experiments.core.markers import (MARKER_TOPIC, VELOCITY_ERROR_TOPIC, MarkerOptions,
                                            RobotScene, options_from_parameters)
 from ompr_contour_ctrl.core.trajectories import PATH_TYPES
-from ompr_kinematics.conversions import msg_to_task_samples
+from ompr_kinematics.ros.conversions import msg_to_task_samples
 from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_contour_error,
                                                  check_joint_state, check_task_reference)
 from ompr_kinematics.core.parallel import ForwardKinematicsError
 from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
-from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
-from ompr_kinematics.ros_common import LATCHED, check_parameters, run_node
-from ompr_kinematics.wire import CdrError, JointStateReader, read_contour_error_world
-from ompr_kinematics.writer_guard import GuardedInput, GuardedNode
+from ompr_kinematics.ros.parameter_table import Param, ParameterTable, declare_table
+from ompr_kinematics.ros.node_runner import check_parameters, run_node
+from ompr_kinematics.ros.qos import LATCHED
+from ompr_kinematics.ros.wire import CdrError, JointStateReader, read_contour_error_world
+from ompr_kinematics.ros.writer_guard import GuardedInput, GuardedNode
 
 NODE_NAME = 'marker_publisher'
 NS = 1_000_000_000

@@ -25,7 +25,7 @@ from ompr_contour_ctrl.core.controller_config import ControllerConfigError
 from ompr_contour_ctrl.nodes import contour_controller
 from ompr_contour_ctrl.nodes.contour_controller import ContourControllerNode
 from ompr_kinematics.core.robot_model import RobotConfigError
-from ompr_kinematics.ros_common import run_node
+from ompr_kinematics.ros.node_runner import run_node
 from ompr_sim_plant.nodes import servo_plant
 from ompr_sim_plant.nodes.servo_plant import NODE_NAME, ServoPlantNode
 

@@ -56,10 +56,10 @@ from ompr_experiments.recorder_streams import (discovered_stream, graph_stream,
                                                offered_profile, open_raw_subscription,
                                                take_available, teardown_stream)
 from ompr_experiments.recorder_parameters import NODE_NAME, PARAMETER_NAMES, PARAMETERS
-from ompr_kinematics.parameter_table import ParameterValueError, declare_table
-from ompr_kinematics import startup
-from ompr_kinematics.ros_common import (LATCHED, UnknownParameterError, check_parameters,
-                                        make_executor)
+from ompr_kinematics.ros.parameter_table import ParameterValueError, declare_table
+from ompr_kinematics.ros import startup
+from ompr_kinematics.ros.node_runner import UnknownParameterError, check_parameters, make_executor
+from ompr_kinematics.ros.qos import LATCHED
 
 __all__ = ['NODE_NAME', 'PARAMETERS', 'PARAMETER_NAMES', 'Recorder', 'RecorderError',
            'lower_priority', 'main', 'offered_profile', 'versions_yaml']
@@ -511,7 +511,7 @@ def main(args=None):
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    if startup.received() is not None:      # one came while starting (ompr_kinematics.startup)
+    if startup.received() is not None:      # one came while starting (ompr_kinematics.ros.startup)
         on_signal(startup.received(), None)
     node = None
     executor = None
@@ -525,7 +525,7 @@ def main(args=None):
             lower_priority(node.nice)
         # The executor only runs the discovery timer, the parameter services and, with
         # use_sim_time, rclpy's /clock subscription (a message per control step): the
-        # EventsExecutor (ros_common.make_executor) wakes for it at a fraction of the
+        # EventsExecutor (node_runner.make_executor) wakes for it at a fraction of the
         # SingleThreadedExecutor's cost. Capture through callbacks takes the message info,
         # which the EventsExecutor does not pass: the SingleThreadedExecutor then.
         executor = make_executor() if node.capture == 'thread' else SingleThreadedExecutor()
@@ -545,7 +545,7 @@ def main(args=None):
                     break
         node.close()
         code = EXIT_FAILURE if node.failed else startup.exit_status(
-            signals[0] if signals else None)      # SIGTERM: 143 (ompr_kinematics.startup)
+            signals[0] if signals else None)      # SIGTERM: 143 (ompr_kinematics.ros.startup)
     except KeyboardInterrupt:
         code = 0
     finally:

@@ -1,7 +1,7 @@
 """Checks of every field of every message a node of the graph takes.
 
 Each `check_*` function takes a message, or any object with the message's attributes
-(the CDR views of ompr_kinematics.wire, the bag reader's), and raises MessageProblem for
+(the CDR views of ompr_kinematics.ros.wire, the bag reader's), and raises MessageProblem for
 the first field that fails, naming the topic, the field, the value and the limit:
 
     /joint_states: position[1] (ups2) = nan: must be finite

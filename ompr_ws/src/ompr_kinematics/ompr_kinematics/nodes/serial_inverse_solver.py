@@ -11,7 +11,7 @@ ompr_msgs/Fault on /ompr/fault (transient local, depth 10); nothing goes to
 /ompr/joint_reference. The node keeps running and solves the next reference.
 
 Inputs (docs/architecture.md, "Validation of the inputs"): the task reference is taken
-from one writer, the graph's own (ompr_kinematics.writer_guard: the writer of the first
+from one writer, the graph's own (ompr_kinematics.ros.writer_guard: the writer of the first
 accepted reference, known by its publisher GID; while the planner is in the graph, only
 it); another writer's references are dropped and counted and the writer reported once
 (log, Fault foreign_writer, /diagnostics; with foreign_writers: fault a stop fault).
@@ -35,13 +35,14 @@ from ompr_msgs.msg import Fault, JointReference, TaskReference
 
 from rclpy.serialization import deserialize_message
 
-from ..conversions import joint_samples_to_msg, msg_to_task_samples
+from ompr_kinematics.ros.conversions import joint_samples_to_msg, msg_to_task_samples
 from ..core.message_checks import check_task_reference
 from ..core.robot import OmprRobot, ReachabilityError
 from ..core.robot_model import RobotConfigError, load_robot
-from ..parameter_table import Param, ParameterTable, declare_table
-from ..ros_common import FAULT_QOS, LATCHED, check_parameters, run_node
-from ..writer_guard import POLICIES, GuardedInput, GuardedNode
+from ompr_kinematics.ros.parameter_table import Param, ParameterTable, declare_table
+from ompr_kinematics.ros.node_runner import check_parameters, run_node
+from ompr_kinematics.ros.qos import FAULT_QOS, LATCHED
+from ompr_kinematics.ros.writer_guard import POLICIES, GuardedInput, GuardedNode
 
 TASK_TOPIC = '/ompr/task_reference'
 JOINT_TOPIC = '/ompr/joint_reference'

@@ -21,7 +21,7 @@ a Fault (brake, exit 1) when the plant has to hold (the latest command is older 
 stale_command_limit: 'realtime_hold') or when more than deadline_miss_limit of the run's
 periods missed their deadline ('deadline_misses').
 Inputs (docs/architecture.md, "Validation of the inputs"): both topics are taken from one
-writer each, the graph's own (ompr_kinematics.writer_guard: the writer of the first
+writer each, the graph's own (ompr_kinematics.ros.writer_guard: the writer of the first
 accepted message, known by its publisher GID); another writer's messages are dropped and
 counted and the writer is reported once (log, Fault foreign_writer, /diagnostics), and
 with foreign_writers: fault the plant brakes and stops. Every field is checked
@@ -47,15 +47,15 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from ompr_kinematics.conversions import msg_to_joint_samples
+from ompr_kinematics.ros.conversions import msg_to_joint_samples
 from ompr_kinematics.core.message_checks import (Bounds, MessageProblem, check_joint_reference,
                                                  check_servo_command)
 from ompr_kinematics.core.robot_model import AXIS_NAMES, RobotConfigError, load_robot
 from ompr_kinematics.core.samples import control_period_ns
-from ompr_kinematics.parameter_table import declare_table
-from ompr_kinematics.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, LATCHED,
-                                        STREAM, check_parameters, run_node)
-from ompr_kinematics.writer_guard import GuardedInput, GuardedNode
+from ompr_kinematics.ros.parameter_table import declare_table
+from ompr_kinematics.ros.node_runner import check_parameters, run_node
+from ompr_kinematics.ros.qos import CLOCK_QOS, DIAGNOSTICS_QOS, FAULT_QOS, LATCHED, STREAM
+from ompr_kinematics.ros.writer_guard import GuardedInput, GuardedNode
 from ompr_msgs.msg import Fault, JointReference, ServoCommand
 
 from ..conversions import (ServoCommandReader, StateImages, read_servo_command_bytes,
@@ -307,8 +307,8 @@ class ServoPlantNode(GuardedNode, Node):
         self.on_command(msg, writer)
 
     def on_command(self, msg, writer=None):
-        """A ServoCommand, or a view of one (its arrays numpy, ompr_kinematics.wire), of
-        `writer` (ompr_kinematics.writer_guard.Writer; None: taken as the graph's own)."""
+        """A ServoCommand, or a view of one (its arrays numpy, ompr_kinematics.ros.wire), of
+        `writer` (ompr_kinematics.ros.writer_guard.Writer; None: taken as the graph's own)."""
         if self.phase != _RUNNING:
             return
         stats = self.stats
@@ -579,7 +579,7 @@ class ServoPlantNode(GuardedNode, Node):
 def main(args=None):
     """Run the node until the run ends (exit 0), a fault stops it (exit 1) or a bad
     configuration (exit 2: also an unknown parameter). Ctrl-C and SIGTERM end it cleanly
-    with exit 0. The executor is ros_common.make_executor's (EventsExecutor)."""
+    with exit 0. The executor is node_runner.make_executor's (EventsExecutor)."""
     return run_node(ServoPlantNode, NODE_NAME, args=args, config_errors=(RobotConfigError,))
 
 

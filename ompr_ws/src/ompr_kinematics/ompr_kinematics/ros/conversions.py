@@ -24,7 +24,7 @@ import yaml
 
 from ompr_msgs.msg import JointReference, TaskReference
 
-from .core.samples import AXIS_NAMES, JointSamples, TaskSamples, path_parameters_yaml
+from ompr_kinematics.core.samples import AXIS_NAMES, JointSamples, TaskSamples, path_parameters_yaml
 
 __all__ = ['task_samples_to_msg', 'msg_to_task_samples', 'joint_samples_to_msg',
            'msg_to_joint_samples', 'path_parameters_to_yaml', 'yaml_to_path_parameters']

@@ -3,7 +3,7 @@ without a traceback, whether it is importing (numpy, numba's compiled kernels, r
 constructing its node, waiting for its inputs or running.
 
     # <pkg>/executables.py, named by setup.py's console_scripts
-    from ompr_kinematics.startup import run
+    from ompr_kinematics.ros.startup import run
 
     def servo_plant():
         return run('ompr_sim_plant.nodes.servo_plant')
@@ -140,5 +140,5 @@ def run(module, function='main'):
     return status
 
 
-if __name__ == '__main__':          # python -m ompr_kinematics.startup MODULE
+if __name__ == '__main__':          # python -m ompr_kinematics.ros.startup MODULE
     sys.exit(run(sys.argv.pop(1)))

@@ -1,7 +1,8 @@
-"""What every OMPR node shares: the QoS profiles of docs/architecture.md, the check that
-rejects unknown parameters, the executor of the hot path and the main() boilerplate.
+"""What every OMPR node shares (its QoS profiles: ompr_kinematics.ros.qos): the check
+that rejects unknown parameters, the executor of the hot path and the main() boilerplate.
 
-    from ompr_kinematics.ros_common import STREAM, LATCHED, check_parameters, run_node
+    from ompr_kinematics.ros.node_runner import check_parameters, run_node
+    from ompr_kinematics.ros.qos import STREAM, LATCHED
 
     class MyNode(Node):
         def __init__(self, **kwargs):
@@ -35,38 +36,13 @@ operation.
 import os
 import sys
 
-from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
-                       QoSReliabilityPolicy)
-
-from . import startup
+from ompr_kinematics.ros import startup
 # rclpy's own parameter names and the unknown-name check live with the parameter tables
-# (ompr_kinematics.parameter_table: pure, no rclpy).
-from .parameter_table import ROS_OWN_PARAMETERS, unknown_parameters
+# (ompr_kinematics.ros.parameter_table: pure, no rclpy).
+from ompr_kinematics.ros.parameter_table import ROS_OWN_PARAMETERS, unknown_parameters
 
-__all__ = ['LATCHED', 'STREAM', 'CLOCK_QOS', 'FAULT_QOS', 'DIAGNOSTICS_QOS',
-           'ROS_OWN_PARAMETERS', 'UnknownParameterError', 'unknown_parameters',
+__all__ = ['ROS_OWN_PARAMETERS', 'UnknownParameterError', 'unknown_parameters',
            'check_parameters', 'make_executor', 'spin_node', 'run_node']
-
-# ---------------------------------------------------------------------------- QoS
-LATCHED = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                     reliability=QoSReliabilityPolicy.RELIABLE,
-                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-# The per-step streams: a reliable writer can only resend what its history still holds, so
-# the history must outlast a reader descheduled for a moment and several 50 ms heartbeats
-# of the loopback profile: 1000 samples are 1 s at 1 kHz, 0.37 s at the 2700 steps/s of
-# the composed lock-step graph (why 1000, not 100: docs/performance.md).
-STREAM = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
-                    reliability=QoSReliabilityPolicy.RELIABLE,
-                    durability=QoSDurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                       reliability=QoSReliabilityPolicy.BEST_EFFORT,
-                       durability=QoSDurabilityPolicy.VOLATILE)
-FAULT_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
-                       reliability=QoSReliabilityPolicy.RELIABLE,
-                       durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-DIAGNOSTICS_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
-                             reliability=QoSReliabilityPolicy.RELIABLE,
-                             durability=QoSDurabilityPolicy.VOLATILE)
 
 # ---------------------------------------------------------------------------- parameters
 class UnknownParameterError(ValueError):
@@ -134,7 +110,7 @@ def run_node(factory, name, args=None, config_errors=(), executor_kind=None,
              companions=()):
     """main() of a node: init, construct, spin, clean shutdown; returns the exit status.
 
-    - SIGINT (Ctrl-C) ends it with 0, SIGTERM with 143 (ompr_kinematics.startup: the
+    - SIGINT (Ctrl-C) ends it with 0, SIGTERM with 143 (ompr_kinematics.ros.startup: the
       signal interrupts whatever runs, construction and long callbacks included; no
       traceback), unless the node had decided a non-zero status;
     - 2 when construction raises a ValueError or one of `config_errors` (message printed

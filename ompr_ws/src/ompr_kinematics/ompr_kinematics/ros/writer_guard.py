@@ -1,6 +1,6 @@
 """One writer per command stream: raw subscriptions that know who sent each message.
 
-    from ompr_kinematics.writer_guard import GuardedInput
+    from ompr_kinematics.ros.writer_guard import GuardedInput
 
     self.inputs = GuardedInput(self, policy=values['foreign_writers'],
                                on_foreign=self.on_foreign_writer)
@@ -21,7 +21,7 @@ graph (checked every `graph_period`), is reported once by node name and GID:
 How the writer is known: rmw's message info carries the publisher's GID (the DDS writer
 GUID) of every sample, but rclpy 7.1.6 does not pass it on (its message info dict holds
 timestamps and sequence numbers only), and its EventsExecutor fails on callbacks taking
-the message info at all (ros_common). So the subscription is an rclpy Waitable (both
+the message info at all (node_runner). So the subscription is an rclpy Waitable (both
 executors run Waitables) around an rcl subscription the executor does not take from, and
 `take_data` takes each message with `rcl_take_serialized_message` through ctypes, with
 its full rmw_message_info_t (publisher_gid included; RMW_GID_STORAGE_SIZE 16 since Iron).
@@ -300,7 +300,7 @@ class GuardedInput:
         at most every `period` s (steady time). For nodes that have no status of their
         own; the plant adds `diagnostic_values()` to its own."""
         from diagnostic_msgs.msg import DiagnosticArray
-        from .ros_common import DIAGNOSTICS_QOS
+        from ompr_kinematics.ros.qos import DIAGNOSTICS_QOS
         self._hardware_id = hardware_id
         self._diagnostics = self.node.create_publisher(DiagnosticArray, '/diagnostics',
                                                        DIAGNOSTICS_QOS)

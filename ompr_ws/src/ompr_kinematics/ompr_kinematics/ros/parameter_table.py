@@ -1,6 +1,6 @@
 """One parameter table per node: name, default, type, unit, range or choices, description.
 
-    from ompr_kinematics.parameter_table import Param, ParameterTable, declare_table
+    from ompr_kinematics.ros.parameter_table import Param, ParameterTable, declare_table
 
     PARAMETERS = ParameterTable('my_node', [
         Param('gain', 1.0, 'Position loop gain', unit='1/s', range=(0.0, 1e4)),
@@ -275,8 +275,8 @@ def declare_table(node, table):
     descriptors) and return {name: value}. The node's overrides (parameter files, `-p`)
     are checked against the table first: a wrong type or range raises
     ParameterValueError naming node, key, value and rule (a ValueError: exit 2 through
-    ros_common.run_node) instead of rclpy's exception, after destroying the node. Unknown
-    names are left to ros_common.check_parameters, once the node has declared
+    node_runner.run_node) instead of rclpy's exception, after destroying the node. Unknown
+    names are left to node_runner.check_parameters, once the node has declared
     everything."""
     from rclpy.exceptions import ParameterException
     overrides = getattr(node, '_parameter_overrides', None) or {}
