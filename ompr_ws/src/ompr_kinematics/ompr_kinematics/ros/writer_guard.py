@@ -47,6 +47,7 @@ GRAPH_WRITERS = {'/joint_states': 'servo_plant', '/ompr/servo_command': 'contour
 _GID_SIZE = 16                    # RMW_GID_STORAGE_SIZE (rmw/types.h, Iron and later)
 _TAKE_FAILED = 401                # RCL_RET_SUBSCRIPTION_TAKE_FAILED: nothing to take
 _INITIAL_CAPACITY = 1024          # bytes; rmw grows the buffer as needed
+_UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # rmw's node name of a not yet discovered node
 
 
 def gid_text(gid):
@@ -275,7 +276,7 @@ class GuardedInput:
     after `name_wait` s)."""
 
     def __init__(self, node, policy='reject', on_foreign=None, graph_period=0.25,
-                 name_wait=1.0):
+                 name_wait=3.0):
         if policy not in POLICIES:
             raise ValueError("parameter 'foreign_writers': %r is not one of %s"
                              % (policy, ', '.join(POLICIES)))
@@ -453,7 +454,11 @@ class GuardedInput:
         out = {}
         for info in infos:
             namespace = info.node_namespace.rstrip('/')
-            out[bytes(info.endpoint_gid[:_GID_SIZE])] = '%s/%s' % (namespace, info.node_name)
+            # rmw names an endpoint whose participant's node list has not come yet
+            # _NODE_NAME_UNKNOWN_: not a name (the writer is reported once named)
+            known = info.node_name and info.node_name != _UNKNOWN_NODE
+            out[bytes(info.endpoint_gid[:_GID_SIZE])] = \
+                '%s/%s' % (namespace, info.node_name) if known else ''
         return out
 
     def _report(self, state, writer):
@@ -476,10 +481,18 @@ class GuardedInput:
             if not state.pinned.node:
                 state.pinned.node = names.get(state.pinned.gid, '')
             for gid, name in names.items():
-                if gid != state.pinned.gid and gid not in state.reported:
+                if gid == state.pinned.gid or gid in state.reported:
+                    continue
+                if name:
                     self._report(state, Writer(gid, name))
+                elif gid not in state.pending_report:      # in the graph, not named yet
+                    self._first_seen.setdefault(gid, now)
+                    state.pending_report[gid] = Writer(gid, '')
             for gid, writer in list(state.pending_report.items()):
-                if now - self._first_seen.get(gid, now) >= self.name_wait:
+                if names.get(gid):
+                    writer.node = names[gid]
+                    self._report(state, writer)
+                elif now - self._first_seen.get(gid, now) >= self.name_wait:
                     self._report(state, writer)
 
     def destroy(self):
