@@ -47,6 +47,15 @@ def _optional(node, parents):
     return False
 
 
+def absolute_imports(tree):
+    """(node, [module names]) of every absolute import statement of an ast tree."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            yield node, [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            yield node, [node.module]
+
+
 def imports(package, src=SRC):
     """{top-level module: first 'file:line'} of the package's non-optional imports."""
     found = {}
@@ -54,13 +63,7 @@ def imports(package, src=SRC):
         tree = ast.parse(path.read_text(encoding='utf-8'), str(path))
         parents = {child: node for node in ast.walk(tree)
                    for child in ast.iter_child_nodes(node)}
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                names = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                names = [node.module]
-            else:
-                continue
+        for node, names in absolute_imports(tree):
             if _optional(node, parents):
                 continue
             for name in names:
@@ -161,13 +164,7 @@ def layer_violations(src=SRC):
             if layer is None:
                 continue
             tree = ast.parse(path.read_text(encoding='utf-8'), str(path))
-            for node in ast.walk(tree):
-                if isinstance(node, ast.Import):
-                    names = [alias.name for alias in node.names]
-                elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                    names = [node.module]
-                else:
-                    continue
+            for node, names in absolute_imports(tree):
                 for name in names:
                     parts = name.split('.')
                     bad = '.nodes' in '.' + '.'.join(parts[1:2]) or \

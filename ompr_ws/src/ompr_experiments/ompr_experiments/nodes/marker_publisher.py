@@ -38,8 +38,6 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
-                       QoSReliabilityPolicy)
 from rclpy.serialization import deserialize_message
 
 from geometry_msgs.msg import Vector3Stamped
@@ -59,7 +57,7 @@ from ompr_kinematics.core.robot import OmprRobot
 from ompr_kinematics.core.robot_model import RobotConfigError, load_robot
 from ompr_kinematics.ros.parameter_table import Param, ParameterTable, declare_table
 from ompr_kinematics.ros.node_runner import check_parameters, run_node
-from ompr_kinematics.ros.qos import LATCHED
+from ompr_kinematics.ros.qos import LATCHED, VIEWER_INPUT_QOS, VIEWER_QOS
 from ompr_kinematics.ros.wire import CdrError, JointStateReader, read_contour_error_world
 from ompr_kinematics.ros.writer_guard import GuardedInput, GuardedNode
 
@@ -90,13 +88,6 @@ PARAMETERS = ParameterTable(NODE_NAME, [
 ])
 PARAMETER_NAMES = PARAMETERS.names
 
-# Newest samples only: a slow viewer skips states instead of asking for them again.
-STATE_QOS = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
-                       reliability=QoSReliabilityPolicy.BEST_EFFORT,
-                       durability=QoSDurabilityPolicy.VOLATILE)
-VIEWER_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
-                        reliability=QoSReliabilityPolicy.RELIABLE,
-                        durability=QoSDurabilityPolicy.VOLATILE)
 _ERROR_MEMORY = 256           # contour errors kept for states that come after them
 _PENDING_TIMEOUT = 0.25       # s (wall) a due state waits for its contour error
 
@@ -134,7 +125,7 @@ class MarkerPublisher(GuardedNode, Node):
                                                VIEWER_QOS)
         self.inputs = GuardedInput(self, 'reject', self._on_foreign_writer)
         self.inputs.publish_diagnostics('ompr_experiments', period=1.0)
-        self.inputs.subscribe(ContourError, '/ompr/contour_error', STATE_QOS, self._on_error)
+        self.inputs.subscribe(ContourError, '/ompr/contour_error', VIEWER_INPUT_QOS, self._on_error)
         self.inputs.subscribe(TaskReference, '/ompr/task_reference', LATCHED, self._on_task)
         self.create_timer(_PENDING_TIMEOUT / 2, self._flush_pending,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -167,7 +158,7 @@ class MarkerPublisher(GuardedNode, Node):
             self.destroy_timer(self._recorder_wait)
             self._recorder_wait = None
         self._state_subscription = self.inputs.subscribe(JointState, '/joint_states',
-                                                         STATE_QOS, self._on_state)
+                                                         VIEWER_INPUT_QOS, self._on_state)
 
     def _on_foreign_writer(self, topic, writer):
         self.get_logger().warning(self.inputs.foreign_text(topic, writer))

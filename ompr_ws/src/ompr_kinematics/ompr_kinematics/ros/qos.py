@@ -6,7 +6,8 @@
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
                        QoSReliabilityPolicy)
 
-__all__ = ['LATCHED', 'STREAM', 'CLOCK_QOS', 'FAULT_QOS', 'DIAGNOSTICS_QOS']
+__all__ = ['LATCHED', 'STREAM', 'CLOCK_QOS', 'FAULT_QOS', 'DIAGNOSTICS_QOS', 'VIEWER_INPUT_QOS',
+           'VIEWER_QOS']
 
 LATCHED = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
                      reliability=QoSReliabilityPolicy.RELIABLE,
@@ -27,3 +28,11 @@ FAULT_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
 DIAGNOSTICS_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
                              reliability=QoSReliabilityPolicy.RELIABLE,
                              durability=QoSDurabilityPolicy.VOLATILE)
+# The viewer (marker_publisher): its inputs keep the newest samples only, so a slow viewer
+# skips states instead of asking for them again; its scenes are reliable for the recorder.
+VIEWER_INPUT_QOS = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
+                              reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                              durability=QoSDurabilityPolicy.VOLATILE)
+VIEWER_QOS = QoSProfile(depth=10, history=QoSHistoryPolicy.KEEP_LAST,
+                        reliability=QoSReliabilityPolicy.RELIABLE,
+                        durability=QoSDurabilityPolicy.VOLATILE)
