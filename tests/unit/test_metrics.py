@@ -66,3 +66,20 @@ def test_the_settle_is_reported_apart_for_a_single_pass_run():
     assert m['rms_contour_error_mm'] == pytest.approx(2e-3, rel=1e-9)
     assert m['settle_max_contour_error_mm'] == pytest.approx(7e-3, rel=1e-9)
     assert 'passes' not in m
+
+
+def test_the_exact_path_is_built_once_per_path_and_the_last_few_are_kept():
+    from ompr_experiments.core import metrics
+    arcs = [build_trajectory('arc', duration=1.0, **{'arc.radius': 0.1 + 0.01 * i})
+            for i in range(metrics._PATHS_KEPT + 1)]
+    first = metrics.exact_path(arcs[0])
+    assert metrics.exact_path(build_trajectory('arc', duration=1.0, **{'arc.radius': 0.1})) \
+        is first                                   # the same path, however it was sampled
+    assert first.length == pytest.approx(2 * np.pi * 0.1, rel=1e-9)   # the full circle
+    for task in arcs[1:]:
+        path = metrics.exact_path(task)
+        assert path is not first
+        assert path.length == pytest.approx(
+            2 * np.pi * task.path_parameters['geometry']['radius'], rel=1e-9)
+    assert len(metrics._PATHS) == metrics._PATHS_KEPT      # the oldest left
+    assert metrics.exact_path(arcs[0]) is not first
