@@ -68,18 +68,26 @@ def test_the_settle_is_reported_apart_for_a_single_pass_run():
     assert 'passes' not in m
 
 
-def test_the_exact_path_is_built_once_per_path_and_the_last_few_are_kept():
-    from ompr_experiments.core import metrics
+
+def test_a_run_cache_builds_the_exact_path_once_and_keeps_the_last_few():
+    from ompr_experiments.core.run_cache import DIRECT, RunCache
+    cache = RunCache(plans_kept=3)
     arcs = [build_trajectory('arc', duration=1.0, **{'arc.radius': 0.1 + 0.01 * i})
-            for i in range(metrics._PATHS_KEPT + 1)]
-    first = metrics.exact_path(arcs[0])
-    assert metrics.exact_path(build_trajectory('arc', duration=1.0, **{'arc.radius': 0.1})) \
-        is first                                   # the same path, however it was sampled
-    assert first.length == pytest.approx(2 * np.pi * 0.1, rel=1e-9)   # the full circle
+            for i in range(4)]
+    first = cache.path(arcs[0].path_name, arcs[0].path_parameters)
+    again = build_trajectory('arc', duration=1.0, **{'arc.radius': 0.1})
+    assert cache.path(again.path_name, again.path_parameters) is first  # however sampled
+    assert first.length == pytest.approx(2 * np.pi * 0.1, rel=1e-9)    # the full circle
     for task in arcs[1:]:
-        path = metrics.exact_path(task)
+        path = cache.path(task.path_name, task.path_parameters)
         assert path is not first
         assert path.length == pytest.approx(
             2 * np.pi * task.path_parameters['geometry']['radius'], rel=1e-9)
-    assert len(metrics._PATHS) == metrics._PATHS_KEPT      # the oldest left
-    assert metrics.exact_path(arcs[0]) is not first
+    assert cache.path(arcs[0].path_name, arcs[0].path_parameters) is not first   # dropped
+    assert DIRECT.path(arcs[1].path_name, arcs[1].path_parameters) is not \
+        DIRECT.path(arcs[1].path_name, arcs[1].path_parameters)             # plain building
+    time = np.arange(0.0, 1.0, 0.001)                     # a kept path measures the same
+    reference, velocity = reference_at(arcs[1], time)
+    reference[:, :2] *= 1.0 + 1e-3 * np.sin(time)[:, None]
+    run = _run(arcs[1], reference, velocity, time)
+    assert run_metrics(run, cache=cache) == run_metrics(run) == run_metrics(run, cache=cache)

@@ -18,15 +18,13 @@ reported on its own for every run, `settle_max_contour_error_mm`. A multi-pass r
 (planner `passes` > 1) lists the same figures per pass in `passes`.
 """
 
-import collections
-
 import numpy as np
 
 from ompr_contour_ctrl.core.reference_interpolation import QuinticReference
 from ompr_contour_ctrl.core.time_scaling import make_time_scaling
-from ompr_contour_ctrl.core.trajectories import (pass_of_samples, pass_windows,
-                                                 path_from_parameters)
-from ompr_kinematics.core.samples import path_parameters_yaml
+from ompr_contour_ctrl.core.trajectories import pass_of_samples, pass_windows
+
+from .run_cache import DIRECT
 
 NEARBY_WINDOW = 0.05     # m, largest half-width of the arc-length window searched
 _EDGE = 1e-9             # s, tolerance of the window edges
@@ -105,30 +103,14 @@ def reference_progress(task, path, times, passes):
     return s
 
 
-_PATHS = collections.OrderedDict()     # (path name, parameters YAML) -> Path, newest last
-_PATHS_KEPT = 4
-
-
-def exact_path(task):
-    """The exact path of a TaskSamples (path_from_parameters), the last few kept per
-    process: a Path builds its nearest-point table (samples and k-d tree) on first use, and
-    the runs of a study or a comparison measure the same path again and again."""
-    key = (task.path_name, path_parameters_yaml(task.path_parameters))
-    path = _PATHS.pop(key, None)
-    if path is None:
-        path = path_from_parameters(task.path_name, task.path_parameters)
-    _PATHS[key] = path
-    while len(_PATHS) > _PATHS_KEPT:
-        _PATHS.popitem(last=False)
-    return path
-
-
-def contour_errors(data):
+def contour_errors(data, cache=DIRECT):
     """(in-plane distance (K,), 3-D distance (K,), reference positions (K, 3)), m: the
     distance of each true tool point to the piece of path within a window of arc length
     around the reference's progress (reference_progress; half-width 4 |tool - reference|,
-    1 mm to NEARBY_WINDOW). NaN where the tool is lifted between passes (contact_mask)."""
-    path = exact_path(data.task)
+    1 mm to NEARBY_WINDOW). NaN where the tool is lifted between passes (contact_mask).
+    `cache`: a core.run_cache.RunCache (a study worker's keeps the exact path, whose
+    nearest-point table is built on first use), default plain building."""
+    path = cache.path(data.task.path_name, data.task.path_parameters)
     reference, _ = reference_at(data.task, data.tool_time)
     passes = sample_passes(data)
     mask = passes >= 0
@@ -184,11 +166,12 @@ def pass_metrics(data, in_plane=None, spatial=None, dv=None, passes=None):
     return out
 
 
-def run_metrics(data, bag=None):
+def run_metrics(data, bag=None, cache=DIRECT):
     """The results.json entry of one run: the figures over the motion (the passes), the
     settle after the last reference sample apart (`settle_max_contour_error_mm`), and for
-    a multi-pass run `passes` (the figures of every pass) and `pass_count`."""
-    in_plane, spatial, _ = contour_errors(data)
+    a multi-pass run `passes` (the figures of every pass) and `pass_count`. `cache`: as
+    contour_errors'."""
+    in_plane, spatial, _ = contour_errors(data, cache)
     dv = velocity_errors(data)
     passes = sample_passes(data)
     count = len(motion_windows(data.task))

@@ -2,13 +2,14 @@
 
 A study worker runs many cells in one process; every cell's checks (prepare_run.prepare)
 and its batch loop (core.batch.simulate) read the same robot, gains, path-preset and
-experiment-matrix YAML files and, in a Monte Carlo of the plant, plan the same reference
-and solve the same inverse kinematics. `RunCache(memo=True)` keeps each of those per
-process: files keyed by the name as given, the resolved file's path, its mtime (ns) and
-size (an edited file is read again), plans and joint trajectories keyed by everything
-they are computed from, the most recent PLANS_KEPT of each (a sweep of a planner
-parameter gives every cell a plan of its own: a few MB each). `DIRECT` (memo=False) is the
-plain, uncached loading every other caller gets. Cached objects are shared between runs:
+experiment-matrix YAML files and, in a Monte Carlo of the plant, plan the same reference,
+solve the same inverse kinematics and measure against the same exact path.
+`RunCache(memo=True)` keeps each of those per process: files keyed by the name as given,
+the resolved file's path, its mtime (ns) and size (an edited file is read again), plans,
+joint trajectories and exact paths keyed by everything they are computed from, the most
+recent PLANS_KEPT of each (a sweep of a planner parameter gives every cell a plan of its
+own: a few MB each). `DIRECT` (memo=False) is the plain, uncached loading every other
+caller gets. Cached objects are shared between runs:
 the batch loop, the controller and the metrics only read them.
 """
 
@@ -18,12 +19,13 @@ import os
 import threading
 
 from ompr_contour_ctrl.core.controller_config import default_gains_file, load_controller_config
-from ompr_contour_ctrl.core.trajectories import PathParameterError, plan, resolve_spec
+from ompr_contour_ctrl.core.trajectories import (PathParameterError, path_from_parameters, plan,
+                                                 resolve_spec)
 from ompr_contour_ctrl.core.trajectories.builders import default_presets_file, load_presets
 from ompr_kinematics.core.robot_model import default_robot_file, load_robot
 
-PLANS_KEPT = 8          # plans and inverse solutions kept (least recently used dropped)
-_BOUNDED = ('plan', 'joints')
+PLANS_KEPT = 8          # plans, inverse solutions, exact paths kept (least recently used dropped)
+_BOUNDED = ('plan', 'joints', 'path')
 
 
 def file_key(name, default):
@@ -116,6 +118,13 @@ class RunCache:
         """plan(resolve_spec(...)): the reference as the planner samples it (Plan)."""
         return self._get(('plan',) + self.plan_key(path_name, overrides, presets_file),
                          lambda: plan(self.resolve(path_name, overrides, presets_file)))
+
+    def path(self, path_name, parameters):
+        """path_from_parameters(path_name, parameters): the exact path of a recorded
+        reference (run_metrics), its nearest-point table (samples, k-d tree) built on first
+        use and then kept with it."""
+        return self._get(('path', str(path_name), _canonical(parameters)),
+                         lambda: path_from_parameters(path_name, parameters))
 
     def joints(self, robot_file, plan_key, method, make):
         """make() (the inverse solution of a plan), once per robot file, plan and

@@ -104,7 +104,7 @@ def _run(task):
     else:
         data = _batch_run(run, parameters, out_dir if task.get('bag_dir') else None)
     from ompr_experiments.core.metrics import run_metrics
-    metrics = run_metrics(data, task.get('bag_dir'))
+    metrics = run_metrics(data, task.get('bag_dir'), worker_cache())
     row = flat_metrics(metrics)
     if task.get('analysis'):
         row.update(analyses(task['analysis'], parameters, data, run))
