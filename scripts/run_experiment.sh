@@ -220,7 +220,13 @@ stop_nodes() {  # stop_nodes <grace s> <node>...: SIGINT to the process group of
     left=()
     for name in "$@"; do alive "$name" && left+=("$name"); done
     [[ ${#left[@]} -eq 0 ]] && break
-    for name in "${left[@]}"; do kill "-$signal" -- "-${PID[$name]}" 2>/dev/null || true; done
+    for name in "${left[@]}"; do
+      # `ros2 run` starts the node in a process group of its own and forwards INT and TERM;
+      # KILL ends only the wrapper, so it goes to the node itself first (a node stuck
+      # where no signal handler runs would otherwise outlive the script)
+      [[ $signal == KILL ]] && { pkill -KILL -P "${PID[$name]}" 2>/dev/null || true; }
+      kill "-$signal" -- "-${PID[$name]}" 2>/dev/null || true
+    done
     for ((waited = 0; waited < grace * 50; waited++)); do
       any_alive "${left[@]}" || break
       [[ $ESCALATE == 1 && $signal != KILL ]] && break
